@@ -1,0 +1,360 @@
+"""Grid maps and their exact signed distance fields.
+
+A `GridMap` holds an occupancy grid (row 0 is the top row of the image), its
+signed distance field in metres, the resolution (metres per cell) and the
+world position of the map's lower-left corner (the ROS map_server
+convention). World coordinates are metres, x right, y up.
+
+The distance field is the exact Euclidean distance transform between cell
+centres, the quantity `scipy.ndimage.distance_transform_edt` computes, with
+everything outside the map counted as obstacle: positive in free cells (the
+distance to the nearest occupied cell centre) and negative in occupied cells
+(minus the distance to the nearest free cell centre). It is computed in JAX
+by the separable method: a linear pass along one axis (the distance to the
+nearest target in each row) and an exact min-plus pass along the other,
+D^2[i, j] = min_k (d_row[k, j]^2 + (i - k)^2), in integer arithmetic, so the
+result is exact, jit-compatible and vmap-able over maps of one shape.
+
+Typical use::
+
+    grid_map = jaxprm.load_map("maps/warehouse.yaml")
+    d = jaxprm.sdf_at(grid_map, jnp.array([[50.5, 499.5]]))  # metres
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+# Squared distances stay exact in int32 for maps up to this many cells a side.
+MAX_MAP_SIDE = 30_000
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class GridMap:
+    """An occupancy grid with its signed distance field.
+
+    Every field is traced data, so one compile serves every map of one shape.
+    A batch of maps carries a leading batch axis on every field.
+
+    Attributes:
+      occupancy: [H, W] bool, True where a cell is an obstacle; row 0 is the
+        top row of the image.
+      sdf: [H, W] float32, signed distance field in metres between cell
+        centres (positive free, negative occupied).
+      resolution: [] float32, metres per cell.
+      origin: [2] float32, world (x, y) in metres of the map's lower-left
+        corner.
+    """
+
+    occupancy: jax.Array
+    sdf: jax.Array
+    resolution: jax.Array
+    origin: jax.Array
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(H, W), the number of rows and columns (static)."""
+        return tuple(self.occupancy.shape[-2:])
+
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        """Leading batch axes (empty for a single map)."""
+        return tuple(self.occupancy.shape[:-2])
+
+    @classmethod
+    def from_occupancy(
+        cls,
+        occupancy,
+        resolution: float = 1.0,
+        origin: Sequence[float] = (0.0, 0.0),
+    ) -> GridMap:
+        """Builds a map and its distance field from an occupancy grid.
+
+        Args:
+          occupancy: [H, W] array, truthy where a cell is an obstacle; row 0
+            is the top row.
+          resolution: metres per cell, finite and > 0.
+          origin: world (x, y) of the lower-left corner, metres.
+
+        Returns:
+          A `GridMap`.
+
+        Raises:
+          ValueError: for a grid that is not 2-D, is empty or too large, or a
+            resolution or origin that is not finite (and positive).
+
+        Examples:
+          >>> import numpy as np
+          >>> m = GridMap.from_occupancy(np.zeros((3, 4), bool))
+          >>> float(m.sdf[1, 1])
+          2.0
+        """
+        occ = np.asarray(occupancy)
+        if occ.ndim != 2:
+            raise ValueError(
+                f"occupancy must be a 2-D [H, W] grid, got shape {occ.shape}"
+            )
+        if occ.shape[0] < 1 or occ.shape[1] < 1:
+            raise ValueError(f"occupancy has zero size: shape {occ.shape}")
+        if max(occ.shape) > MAX_MAP_SIDE:
+            raise ValueError(
+                f"occupancy shape {occ.shape} exceeds {MAX_MAP_SIDE} cells a "
+                "side"
+            )
+        if occ.dtype != bool:
+            if not (
+                np.issubdtype(occ.dtype, np.integer)
+                or np.issubdtype(occ.dtype, np.floating)
+            ):
+                raise ValueError(
+                    f"occupancy must be boolean or numeric, got {occ.dtype}"
+                )
+            if not np.all(np.isfinite(occ)):
+                raise ValueError("occupancy contains NaN or inf")
+            occ = occ != 0
+        resolution = check_resolution(resolution)
+        origin = check_origin(origin)
+        occ_j = jnp.asarray(occ)
+        return cls(
+            occupancy=occ_j,
+            sdf=signed_distance_field(occ_j) * jnp.float32(resolution),
+            resolution=jnp.float32(resolution),
+            origin=jnp.asarray(origin, jnp.float32),
+        )
+
+
+def check_resolution(resolution) -> float:
+    """Returns `resolution` as a float, or raises if it is not finite > 0."""
+    try:
+        value = float(resolution)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"resolution must be a number, got {resolution!r}"
+        ) from None
+    if not math.isfinite(value) or value <= 0.0:
+        raise ValueError(f"resolution={resolution!r} must be finite and > 0")
+    return value
+
+
+def check_origin(origin) -> tuple[float, float]:
+    """Returns `origin` as (x, y), or raises if it is not two finite floats."""
+    try:
+        values = [float(v) for v in origin]
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"origin must be two numbers (x, y), got {origin!r}"
+        ) from None
+    if len(values) < 2:
+        raise ValueError(f"origin must be (x, y), got {origin!r}")
+    if not all(math.isfinite(v) for v in values[:2]):
+        raise ValueError(f"origin={origin!r} must be finite")
+    return values[0], values[1]
+
+
+def _row_distance(target: jax.Array, sentinel: int) -> jax.Array:
+    """Distance in cells to the nearest True cell along the last axis.
+
+    Args:
+      target: [..., W] bool.
+      sentinel: value used where a row has no True cell.
+
+    Returns:
+      [..., W] int32.
+    """
+    # Full-shape iota: no implicit rank promotion (tests run with "raise").
+    idx = jax.lax.broadcasted_iota(jnp.int32, target.shape, target.ndim - 1)
+    big = jnp.int32(4 * MAX_MAP_SIDE)
+    left = jax.lax.cummax(jnp.where(target, idx, -big), axis=target.ndim - 1)
+    right = jax.lax.cummin(
+        jnp.where(target, idx, big), axis=target.ndim - 1, reverse=True
+    )
+    d = jnp.minimum(idx - left, right - idx)
+    return jnp.minimum(d, jnp.int32(sentinel))
+
+
+def _squared_edt(target: jax.Array) -> jax.Array:
+    """Exact squared distance (cells^2) to the nearest True cell.
+
+    The linear pass runs along the longer axis and the quadratic min-plus
+    pass along the shorter one, chunked over rows to bound memory.
+
+    Args:
+      target: [H, W] bool.
+
+    Returns:
+      [H, W] int32 squared distances; a value of at least (H + W)^2 where the
+      grid has no target.
+    """
+    transpose = target.shape[0] > target.shape[1]
+    t = target.T if transpose else target
+    h = t.shape[0]
+    sentinel = t.shape[0] + t.shape[1]
+    d_row = _row_distance(t, sentinel)  # [h, w]
+    f = d_row * d_row
+    ks = jnp.arange(h, dtype=jnp.int32)
+
+    def column_pass(i):
+        di = i - ks  # [h]
+        return jnp.min(f + (di * di)[:, None], axis=0)  # [w]
+
+    batch = max(1, min(h, (1 << 22) // max(1, f.size)))
+    out = jax.lax.map(column_pass, ks, batch_size=batch)
+    return out.T if transpose else out
+
+
+@jax.jit
+def signed_distance_field(occupancy: jax.Array) -> jax.Array:
+    """Signed Euclidean distance field between cell centres, in cells.
+
+    Positive in free cells (distance to the nearest occupied cell centre,
+    the outside of the map counted as occupied), negative in occupied cells
+    (minus the distance to the nearest free cell centre). Equals
+    `scipy.ndimage.distance_transform_edt` applied to each side of an
+    obstacle-padded grid.
+
+    Args:
+      occupancy: [H, W] bool, True for obstacles. vmap over a leading axis
+        for a batch.
+
+    Returns:
+      [H, W] float32. Where a grid has no free cell at all, occupied cells
+      hold -(H + W).
+    """
+    occ = jnp.pad(occupancy.astype(bool), 1, constant_values=True)
+    to_occupied = _squared_edt(occ)[1:-1, 1:-1]
+    to_free = _squared_edt(~occ)[1:-1, 1:-1]
+    h, w = occupancy.shape
+    cap = float(h + w)
+    pos = jnp.sqrt(to_occupied.astype(jnp.float32))
+    neg = jnp.minimum(jnp.sqrt(to_free.astype(jnp.float32)), cap)
+    return jnp.where(occupancy, -neg, pos)
+
+
+def pixel_to_world(grid_map: GridMap, pixels) -> jax.Array:
+    """World coordinates (metres) of cell centres.
+
+    Args:
+      grid_map: a single map.
+      pixels: [..., 2] (column, row) from the top-left, float or int.
+
+    Returns:
+      [..., 2] world (x, y), float32 (float64 for float64 input under x64).
+    """
+    p = _as_float(pixels)
+    h = grid_map.occupancy.shape[-2]
+    res = grid_map.resolution
+    x = grid_map.origin[0] + (p[..., 0] + 0.5) * res
+    y = grid_map.origin[1] + (h - p[..., 1] - 0.5) * res
+    return jnp.stack([x, y], axis=-1)
+
+
+def world_to_pixel(grid_map: GridMap, xy) -> jax.Array:
+    """Continuous pixel coordinates (column, row) of world points.
+
+    Cell centres map to integers; round to get the containing cell.
+
+    Args:
+      grid_map: a single map.
+      xy: [..., 2] world (x, y) in metres.
+
+    Returns:
+      [..., 2] (column, row) from the top-left, float32 (float64 for
+      float64 input under x64).
+    """
+    p = _as_float(xy)
+    h = grid_map.occupancy.shape[-2]
+    res = grid_map.resolution
+    col = (p[..., 0] - grid_map.origin[0]) / res - 0.5
+    row = h - 0.5 - (p[..., 1] - grid_map.origin[1]) / res
+    return jnp.stack([col, row], axis=-1)
+
+
+def _as_float(x) -> jax.Array:
+    """`x` as a float array of at least float32 (float64 kept under x64)."""
+    x = jnp.asarray(x)
+    return x.astype(jnp.promote_types(x.dtype, jnp.float32))
+
+
+def sdf_at(grid_map: GridMap, xy) -> jax.Array:
+    """Bilinear lookup of the distance field at world points (metres).
+
+    Differentiable in `xy` and in the field. Outside the span of cell centres
+    the lookup is clamped to the border and the distance beyond it is
+    subtracted, so the value keeps falling away from the map.
+
+    Args:
+      grid_map: a single map.
+      xy: [..., 2] world (x, y) in metres.
+
+    Returns:
+      [...] float32 distance-field value in metres.
+    """
+    h, w = grid_map.shape
+    p = world_to_pixel(grid_map, xy)
+    hi = jnp.broadcast_to(jnp.array([w - 1, h - 1], p.dtype), p.shape)
+    pc = jnp.clip(p, 0.0, hi)
+    excess = safe_norm(p - pc) * grid_map.resolution
+    c0 = jnp.clip(jnp.floor(pc), 0.0, jnp.maximum(hi - 1.0, 0.0))
+    frac = pc - c0
+    i0 = c0.astype(jnp.int32)
+    col0, row0 = i0[..., 0], i0[..., 1]
+    col1 = jnp.minimum(col0 + 1, w - 1)
+    row1 = jnp.minimum(row0 + 1, h - 1)
+    s = grid_map.sdf
+    fx, fy = frac[..., 0], frac[..., 1]
+    top = s[row0, col0] * (1 - fx) + s[row0, col1] * fx
+    bottom = s[row1, col0] * (1 - fx) + s[row1, col1] * fx
+    return top * (1 - fy) + bottom * fy - excess
+
+
+def safe_norm(v: jax.Array, axis: int = -1) -> jax.Array:
+    """Euclidean norm whose gradient is finite (zero) at v = 0."""
+    sq = jnp.sum(v * v, axis=axis)
+    nonzero = sq > 0
+    return jnp.where(nonzero, jnp.sqrt(jnp.where(nonzero, sq, 1.0)), 0.0)
+
+
+def stack_maps(maps: Sequence[GridMap]) -> GridMap:
+    """Stacks maps into one batch, padding smaller ones with obstacles.
+
+    Rows are added at the top and columns at the right, so each map's
+    lower-left corner, origin and world coordinates are unchanged; the
+    padded cells are obstacles, exactly what the distance field already
+    assumed outside each map, so free-space distances do not change.
+
+    Args:
+      maps: single (unbatched) maps; resolutions and origins may differ.
+
+    Returns:
+      A `GridMap` with a leading batch axis of len(maps).
+
+    Raises:
+      ValueError: for an empty sequence or an already batched map.
+    """
+    maps = list(maps)
+    if not maps:
+        raise ValueError("stack_maps needs at least one map")
+    for i, m in enumerate(maps):
+        if m.batch_shape:
+            raise ValueError(
+                f"stack_maps: map {i} is already batched "
+                f"(batch shape {m.batch_shape})"
+            )
+    h = max(m.shape[0] for m in maps)
+    w = max(m.shape[1] for m in maps)
+    padded = []
+    for m in maps:
+        dh, dw = h - m.shape[0], w - m.shape[1]
+        if dh or dw:
+            occ = jnp.pad(m.occupancy, ((dh, 0), (0, dw)), constant_values=True)
+            sdf = signed_distance_field(occ) * m.resolution
+            m = GridMap(occ, sdf, m.resolution, m.origin)
+        padded.append(m)
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *padded)

@@ -1,0 +1,993 @@
+"""The A*-PRM planner end to end, and classical PRM in the same engine.
+
+One plan runs the paper's three stages (II.C) as a pure function of fixed
+shapes: sample and check nodes, build the dynamic-k roadmap (Eq. 1), search
+it by Bellman relaxation with A*-style pruning, extract the path, remove
+redundant nodes by certified shortcuts, optionally smooth (Eq. 2), certify
+the result and measure it. `plan` runs one problem; `plan_batch` vmaps the
+same function over problems and jit-compiles once per static configuration:
+
+    config = PlannerConfig(n_nodes=1000, k_max=10)
+    result = plan_batch(grid_map, starts, goals, keys, config, k=10)
+    result.waypoints(0)  # (n, 2) numpy path of problem 0, world metres
+
+Changing any `PlannerConfig` field recompiles; every keyword parameter of
+`plan`/`plan_batch` (k, radius, eta, mu, corridor, smoothing weights) is
+traced data, so one compile serves a whole sweep over them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+from collections.abc import Sequence
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import metrics, roadmap, search
+from .collision import certify_segments
+from .maps import GridMap, stack_maps
+from .sampling import sample_nodes
+
+METHODS = ("astar-prm", "prm")
+HEURISTICS = ("euclidean", "manhattan")
+K_RULES = ("paper", "half")
+SELECTS = ("free", "paper")
+NEIGHBOR_SEARCHES = ("auto", "dense", "grid")
+# Below this many nodes the dense N x N neighbour search is the faster one.
+DENSE_LIMIT = 4096
+
+
+class Status(enum.IntFlag):
+    """Per-plan outcome bits (OR-ed into `PlanResult.status`)."""
+
+    INVALID_START = 1 << 0
+    INVALID_GOAL = 1 << 1
+    NO_PATH = 1 << 2
+    KNN_OVERFLOW = 1 << 3
+    NOT_CONVERGED = 1 << 4
+    NONFINITE = 1 << 5
+    EDGE_BUFFER_OVERFLOW = 1 << 6
+    PATH_OVERFLOW = 1 << 7
+    SMOOTHING_FALLBACK = 1 << 8
+
+
+_STATUS_TEXT = {
+    Status.INVALID_START: "start is off the map or within the robot radius "
+    "of an obstacle",
+    Status.INVALID_GOAL: "goal is off the map, within the robot radius of an "
+    "obstacle, or equal to the start",
+    Status.NO_PATH: "the roadmap does not connect start and goal",
+    Status.KNN_OVERFLOW: "the neighbour grid could not guarantee exact "
+    "nearest candidates for some nodes (raise cell_capacity or levels)",
+    Status.NOT_CONVERGED: "the relaxation hit max_sweeps before converging",
+    Status.NONFINITE: "a non-finite value reached the result",
+    Status.EDGE_BUFFER_OVERFLOW: "some edges did not fit the exact-check "
+    "buffer and were rejected (raise edge_buffer)",
+    Status.PATH_OVERFLOW: "the path has more nodes than path_capacity",
+    Status.SMOOTHING_FALLBACK: "the smoothed path could not be certified; "
+    "the shortcut path is returned",
+}
+
+
+def describe(status) -> list[str]:
+    """Human-readable reasons for a status value (host side).
+
+    Args:
+      status: an int or a 0-d array from `PlanResult.status`.
+
+    Returns:
+      One sentence per set bit, in bit order; empty for a clean plan.
+    """
+    value = int(np.asarray(status))
+    return [text for bit, text in _STATUS_TEXT.items() if value & bit]
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannerConfig:
+    """Static sizes and choices of a planner; changing any field recompiles.
+
+    Attributes:
+      n_nodes: N, roadmap nodes including start and goal (>= 2).
+      k_max: K, the most neighbours a node connects to; traced k <= K.
+      method: "astar-prm" (corridor sampling, dynamic k, Eq. 1 scoring,
+        heuristic pruning) or "prm" (uniform sampling, k nearest,
+        shortest path).
+      heuristic: "euclidean" (admissible: optimal on the roadmap) or
+        "manhattan" (the paper abstract's; inadmissible with Euclidean
+        edge costs, so pruning acts like weighted A*).
+      k_rule: "half" (default: k_u never below ceil(k / 2)) or "paper"
+        (k_u = max(floor(k (1 - h_u / h_max)), 3) as written).
+      select: "free" (default: certify every candidate edge, then pick
+        the k_u best-scoring free ones) or "paper" (pick k_u by score,
+        then drop the colliding ones, as the paper's text orders it).
+      n_candidates: candidate pool per node for Eq. 1 scoring (default
+        2 K for A*-PRM, K for PRM).
+      neighbor_search: "auto" (dense up to 4096 nodes, else grid), "dense"
+        or "grid".
+      grid_levels, grid_table, cell_capacity: the grid hash (levels twice
+        as coarse each, buckets per axis, members read per bucket).
+      path_capacity: P, the most nodes of a roadmap path.
+      max_sweeps: cap on relaxation sweeps (default N - 1, always enough).
+      trace_steps, dense_samples, edge_buffer, window: the segment
+        certificate (sphere-tracing steps per end, exact samples, exact-stage
+        capacity as a fraction of edge slots, exact window half-width).
+      keep_roadmap: return the roadmap in the result.
+    """
+
+    n_nodes: int = 1000
+    k_max: int = 10
+    method: str = "astar-prm"
+    heuristic: str = "euclidean"
+    k_rule: str = "half"
+    select: str = "free"
+    n_candidates: int | None = None
+    neighbor_search: str = "auto"
+    grid_levels: int = 3
+    grid_table: int | None = None
+    cell_capacity: int = 32
+    path_capacity: int = 128
+    max_sweeps: int | None = None
+    trace_steps: int = 8
+    dense_samples: int = 32
+    edge_buffer: float = 0.25
+    window: int = 1
+    keep_roadmap: bool = False
+
+    def __post_init__(self):
+        check_config(self)
+
+    @property
+    def candidates(self) -> int:
+        if self.n_candidates is not None:
+            c = self.n_candidates
+        elif self.method == "astar-prm":
+            c = 2 * self.k_max
+        else:
+            c = self.k_max
+        return min(c, self.n_nodes - 1)
+
+    @property
+    def uses_grid(self) -> bool:
+        if self.neighbor_search == "auto":
+            return self.n_nodes > DENSE_LIMIT
+        return self.neighbor_search == "grid"
+
+    @property
+    def table(self) -> int:
+        if self.grid_table is not None:
+            return self.grid_table
+        per_bucket = max(self.cell_capacity / 3.0, 1.0)
+        return max(3, math.ceil(math.sqrt(4.0 * self.n_nodes / per_bucket)))
+
+
+def _is_int(value) -> bool:
+    return isinstance(value, int | np.integer) and not isinstance(value, bool)
+
+
+def check_config(config: PlannerConfig) -> None:
+    """Raises ValueError naming the field for an impossible configuration."""
+    for name in (
+        "n_nodes",
+        "k_max",
+        "grid_levels",
+        "cell_capacity",
+        "path_capacity",
+        "trace_steps",
+        "dense_samples",
+        "window",
+    ):
+        value = getattr(config, name)
+        if not _is_int(value):
+            raise ValueError(f"{name}={value!r} must be an int")
+    if config.n_nodes < 2:
+        raise ValueError(f"n_nodes={config.n_nodes} must be >= 2")
+    if config.k_max < 1:
+        raise ValueError(f"k_max={config.k_max} must be >= 1")
+    if config.k_max >= config.n_nodes:
+        raise ValueError(
+            f"k_max={config.k_max} must be < n_nodes={config.n_nodes}"
+        )
+    if config.method not in METHODS:
+        raise ValueError(f"method={config.method!r} must be one of {METHODS}")
+    if config.heuristic not in HEURISTICS:
+        raise ValueError(
+            f"heuristic={config.heuristic!r} must be one of {HEURISTICS}"
+        )
+    if config.k_rule not in K_RULES:
+        raise ValueError(f"k_rule={config.k_rule!r} must be one of {K_RULES}")
+    if config.select not in SELECTS:
+        raise ValueError(f"select={config.select!r} must be one of {SELECTS}")
+    if config.neighbor_search not in NEIGHBOR_SEARCHES:
+        raise ValueError(
+            f"neighbor_search={config.neighbor_search!r} must be one of "
+            f"{NEIGHBOR_SEARCHES}"
+        )
+    if config.n_candidates is not None and (
+        not _is_int(config.n_candidates) or config.n_candidates < config.k_max
+    ):
+        raise ValueError(
+            f"n_candidates={config.n_candidates!r} must be an int >= "
+            f"k_max={config.k_max}"
+        )
+    if config.grid_table is not None and (
+        not _is_int(config.grid_table) or config.grid_table < 3
+    ):
+        raise ValueError(f"grid_table={config.grid_table!r} must be >= 3")
+    for name in ("grid_levels", "cell_capacity", "trace_steps", "window"):
+        if getattr(config, name) < 1:
+            raise ValueError(f"{name}={getattr(config, name)} must be >= 1")
+    if config.path_capacity < 2:
+        raise ValueError(
+            f"path_capacity={config.path_capacity} must be >= 2"
+        )
+    if config.dense_samples < 2:
+        raise ValueError(
+            f"dense_samples={config.dense_samples} must be >= 2"
+        )
+    if config.max_sweeps is not None and (
+        not _is_int(config.max_sweeps) or config.max_sweeps < 1
+    ):
+        raise ValueError(f"max_sweeps={config.max_sweeps!r} must be >= 1")
+    if not (
+        isinstance(config.edge_buffer, int | float)
+        and 0.0 < config.edge_buffer <= 1.0
+    ):
+        raise ValueError(
+            f"edge_buffer={config.edge_buffer!r} must be in (0, 1]"
+        )
+
+
+class PlanParams(NamedTuple):
+    """Traced per-problem parameters (scalars, or [B] in a batch)."""
+
+    k: jax.Array  # int32, neighbours per node, 1 <= k <= k_max
+    radius: jax.Array  # float32 metres, robot radius (plus margin)
+    eta: jax.Array  # float32 >= 1, heuristic weight of the pruning
+    mu: jax.Array  # float32 >= 0, weight of the clearance potential
+    corridor_fraction: jax.Array  # float32 in [0, 1], corridor node share
+    corridor_width: jax.Array  # float32 metres, full corridor width
+    score_weight: jax.Array  # float32 >= 0, Eq. 1's 0.5
+    cell_size: jax.Array  # float32 metres, finest grid-hash cell side
+
+
+class PlanResult(NamedTuple):
+    """What a plan returns; every field gains a leading axis in a batch."""
+
+    success: jax.Array  # bool, a certified path from start to goal
+    status: jax.Array  # uint16, `Status` bits
+    cost: jax.Array  # float32, roadmap path cost g(G) (inf if none)
+    raw_length: jax.Array  # float32 metres, roadmap path length
+    length: jax.Array  # float32 metres, final (returned) path length
+    shortcut_length: jax.Array  # float32 metres, after node removal
+    smoothness: jax.Array  # float32 deg/m of the final path
+    raw_smoothness: jax.Array  # float32 deg/m of the roadmap path
+    min_clearance: jax.Array  # float32 metres, certified lower bound
+    explored_nodes: jax.Array  # int32, valid sampled + expanded nodes
+    expanded_nodes: jax.Array  # int32, nodes with g + h < C* (A*) / g < C*
+    sweeps: jax.Array  # int32, relaxation sweeps
+    valid_nodes: jax.Array  # int32 nodes that passed the collision check
+    valid_edges: jax.Array  # int32 distinct certified undirected edges
+    raw_path: jax.Array  # [P, 2] float32 roadmap path, padded
+    raw_count: jax.Array  # int32 valid entries of raw_path
+    path: jax.Array  # [P, 2] float32 final path, padded
+    path_count: jax.Array  # int32 valid entries of path
+    roadmap: Any = None  # `roadmap.Roadmap` when keep_roadmap, else None
+
+    def waypoints(self, i: int | None = None) -> np.ndarray:
+        """The final path of problem i as an (n, 2) numpy array, metres.
+
+        Args:
+          i: batch index; None for a single (unbatched) result.
+
+        Returns:
+          Start to goal; shape (0, 2) when the plan did not succeed.
+        """
+        return _host_path(self.path, self.path_count, self.success, i)
+
+    def raw_waypoints(self, i: int | None = None) -> np.ndarray:
+        """The roadmap path of problem i (before shortcuts), metres."""
+        return _host_path(self.raw_path, self.raw_count, self.success, i)
+
+    def __len__(self) -> int:  # NamedTuple length would count fields
+        return int(np.asarray(self.success).size)
+
+
+def _host_path(points, count, success, i):
+    points, count, success = (np.asarray(x) for x in (points, count, success))
+    if i is not None:
+        points, count, success = points[i], count[i], success[i]
+    elif points.ndim != 2:
+        raise ValueError("a batched result needs an index: waypoints(i)")
+    if not bool(success):
+        return np.zeros((0, 2), np.float32)
+    return points[: int(count)].copy()
+
+
+def shortcut_path(
+    grid_map: GridMap,
+    points: jax.Array,
+    count: jax.Array,
+    radius,
+    config: PlannerConfig,
+):
+    """Redundant node removal (paper II.C(3).1) by certified shortcuts.
+
+    Greedy: from the current vertex, jump to the farthest later vertex whose
+    straight segment is certified free (the next vertex always is: it is a
+    certified roadmap edge).
+
+    Args:
+      grid_map: a single map.
+      points: [P, 2] roadmap path, padded.
+      count: [] valid entries.
+      radius: [] robot radius, metres.
+      config: static configuration.
+
+    Returns:
+      (points [P, 2], count []) of the shortcut path.
+    """
+    p = points.shape[0]
+    idx = jnp.arange(p)
+
+    def cond(state):
+        current, _, n_out = state
+        return (current < count - 1) & (n_out < p)
+
+    def body(state):
+        current, out, n_out = state
+        later = (idx > current + 1) & (idx < count)
+        check = certify_segments(
+            grid_map,
+            jnp.broadcast_to(points[current], (p, 2)),
+            points,
+            radius,
+            trace_steps=config.trace_steps,
+            dense_samples=config.dense_samples,
+            buffer_size=p,
+            window=config.window,
+            active=later,
+        )
+        ok = check.free & later
+        best = jnp.max(jnp.where(ok, idx, current + 1))
+        out = out.at[n_out].set(best)
+        return best, out, n_out + 1
+
+    out0 = jnp.zeros((p,), jnp.int32)
+    _, out, n_out = jax.lax.while_loop(
+        cond, body, (jnp.int32(0), out0, jnp.int32(1))
+    )
+    n_out = jnp.where(count > 0, n_out, 0)
+    sel = jnp.where(idx < n_out, out, jnp.maximum(count - 1, 0))
+    return points[sel], n_out
+
+
+def _buffer_size(config: PlannerConfig, n_slots: int) -> int:
+    return max(1, int(math.ceil(config.edge_buffer * n_slots)))
+
+
+def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
+    """Plans one problem; every argument but config is traced."""
+    n = config.n_nodes
+    astar = config.method == "astar-prm"
+    start = start.astype(jnp.float32)
+    goal = goal.astype(jnp.float32)
+    frac = params.corridor_fraction if astar else jnp.float32(0.0)
+    nodes = sample_nodes(
+        key,
+        grid_map,
+        start,
+        goal,
+        n,
+        frac,
+        params.corridor_width,
+        params.radius,
+        config.window,
+    )
+    same = jnp.all(start == goal)
+    start_ok = nodes.valid[0]
+    goal_ok = nodes.valid[1] & ~same
+    valid = nodes.valid.at[1].set(goal_ok)
+    xy = nodes.xy
+
+    h = roadmap.heuristic(xy, goal, config.heuristic)
+    c = config.candidates
+    if config.uses_grid:
+        cand, cand_dist, exact = roadmap.grid_candidates(
+            xy,
+            valid,
+            c,
+            params.cell_size,
+            levels=config.grid_levels,
+            table=config.table,
+            capacity=config.cell_capacity,
+        )
+        knn_inexact = jnp.sum(~exact, dtype=jnp.int32)
+    else:
+        cand, cand_dist = roadmap.dense_candidates(xy, valid, c)
+        knn_inexact = jnp.int32(0)
+    if astar:
+        k_node = roadmap.dynamic_k(h, h[0], params.k, config.k_rule)
+        score_weight = params.score_weight
+    else:
+        k_node = roadmap.dynamic_k(h, h[0], params.k, "fixed")
+        score_weight = jnp.float32(0.0)
+    certify = dict(
+        trace_steps=config.trace_steps,
+        dense_samples=config.dense_samples,
+        window=config.window,
+    )
+    if config.select == "free":
+        # Certify every candidate, then score only the free ones.
+        cand_weight, edge_check = roadmap.certify_edges(
+            grid_map,
+            xy,
+            cand,
+            params.radius,
+            params.mu,
+            buffer_size=_buffer_size(config, n * c),
+            **certify,
+        )
+        free_dist = jnp.where(jnp.isfinite(cand_weight), cand_dist, jnp.inf)
+        nbr, pick = roadmap.select_neighbors(
+            cand, free_dist, h, k_node, config.k_max, score_weight
+        )
+        weight = jnp.take_along_axis(cand_weight, pick, axis=1)
+        weight = jnp.where(nbr < n, weight, jnp.inf)
+    else:
+        nbr, _ = roadmap.select_neighbors(
+            cand, cand_dist, h, k_node, config.k_max, score_weight
+        )
+        weight, edge_check = roadmap.certify_edges(
+            grid_map,
+            xy,
+            nbr,
+            params.radius,
+            params.mu,
+            buffer_size=_buffer_size(config, n * config.k_max),
+            **certify,
+        )
+    nbr = jnp.where(jnp.isfinite(weight), nbr, n)
+
+    h_search = h if astar else jnp.zeros_like(h)
+    eta = params.eta if astar else jnp.float32(1.0)
+    found = search.relax(
+        nbr, weight, 0, 1, h_search, eta, max_sweeps=config.max_sweeps
+    )
+    cost = found.cost[1]
+    reached = start_ok & goal_ok & jnp.isfinite(cost)
+    node_path = search.extract_path(found.parent, 0, 1, config.path_capacity)
+    raw_points = xy[node_path.nodes]
+    raw_count = jnp.where(reached, node_path.count, 0)
+    has_path = reached & (raw_count >= 2)
+
+    short_points, short_count = shortcut_path(
+        grid_map, raw_points, raw_count, params.radius, config
+    )
+    final_points, final_count = short_points, short_count
+
+    raw_length = metrics.path_length(raw_points, raw_count)
+    shortcut_length = metrics.path_length(short_points, short_count)
+    length = metrics.path_length(final_points, final_count)
+    smooth = metrics.smoothness(final_points, final_count)
+    raw_smooth = metrics.smoothness(raw_points, raw_count)
+    clearance = metrics.min_clearance(
+        grid_map, final_points, final_count, window=config.window
+    )
+    finite = (
+        jnp.isfinite(length)
+        & jnp.isfinite(smooth)
+        & jnp.all(jnp.isfinite(final_points))
+    )
+    success = has_path & finite
+
+    g = found.cost
+    c_star = jnp.where(reached, cost, jnp.inf)
+    expanded = jnp.sum(valid & (g + h_search < c_star), dtype=jnp.int32)
+    expanded = expanded + reached.astype(jnp.int32)  # the goal itself
+    n_valid = jnp.sum(valid, dtype=jnp.int32)
+
+    bits = jnp.uint16(0)
+
+    def flag(bits, pred, bit):
+        return bits | jnp.where(pred, jnp.uint16(bit), jnp.uint16(0))
+
+    bits = flag(bits, ~start_ok, Status.INVALID_START)
+    bits = flag(bits, ~goal_ok, Status.INVALID_GOAL)
+    bits = flag(bits, start_ok & goal_ok & ~has_path, Status.NO_PATH)
+    bits = flag(bits, knn_inexact > 0, Status.KNN_OVERFLOW)
+    bits = flag(bits, ~found.converged, Status.NOT_CONVERGED)
+    bits = flag(bits, has_path & ~finite, Status.NONFINITE)
+    bits = flag(bits, edge_check.overflow, Status.EDGE_BUFFER_OVERFLOW)
+    bits = flag(bits, node_path.overflow & reached, Status.PATH_OVERFLOW)
+
+    def when_success(x, fallback):
+        return jnp.where(success, x, fallback)
+
+    return PlanResult(
+        success=success,
+        status=bits,
+        cost=cost,
+        raw_length=when_success(raw_length, jnp.inf),
+        length=when_success(length, jnp.inf),
+        shortcut_length=when_success(shortcut_length, jnp.inf),
+        smoothness=when_success(smooth, 0.0),
+        raw_smoothness=when_success(raw_smooth, 0.0),
+        min_clearance=when_success(clearance, 0.0),
+        explored_nodes=n_valid + expanded,
+        expanded_nodes=expanded,
+        sweeps=found.sweeps,
+        valid_nodes=n_valid,
+        valid_edges=roadmap.count_undirected(nbr, weight),
+        raw_path=raw_points,
+        raw_count=jnp.where(success, raw_count, 0),
+        path=final_points,
+        path_count=jnp.where(success, final_count, 0),
+        roadmap=(
+            roadmap.Roadmap(xy, valid, nbr, weight, k_node)
+            if config.keep_roadmap
+            else None
+        ),
+    )
+
+
+def _plan_vmapped(keys, grid_maps, starts, goals, params, config, map_axis):
+    return jax.vmap(
+        lambda k, m, s, g, p: _plan_one(k, m, s, g, p, config),
+        in_axes=(0, map_axis, 0, 0, 0),
+    )(keys, grid_maps, starts, goals, params)
+
+
+_plan_jit = jax.jit(_plan_vmapped, static_argnames=("config", "map_axis"))
+
+
+# ----------------------------------------------------------------------------
+# Host side: validation and defaults, before anything is traced.
+
+
+def _as_points(name: str, value, batch: int | None) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be numeric, got {value!r}") from None
+    if batch is None:
+        if arr.shape != (2,):
+            raise ValueError(f"{name} must be (x, y), got shape {arr.shape}")
+    elif arr.ndim != 2 or arr.shape[1] != 2:
+        raise ValueError(f"{name} must have shape [B, 2], got {arr.shape}")
+    return arr
+
+
+def _param_array(name: str, value, batch: int, dtype) -> np.ndarray:
+    arr = np.asarray(value)
+    if arr.ndim == 0:
+        arr = np.broadcast_to(arr, (batch,))
+    if arr.shape != (batch,):
+        raise ValueError(
+            f"{name} must be a scalar or have shape [{batch}], got "
+            f"{arr.shape}"
+        )
+    if not np.issubdtype(arr.dtype, np.number) or np.issubdtype(
+        arr.dtype, np.complexfloating
+    ):
+        raise ValueError(f"{name} must be numeric, got dtype {arr.dtype}")
+    return arr.astype(dtype)
+
+
+def _check_range(name, arr, lo=None, hi=None, lo_open=False):
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}={_show(arr)} must be finite")
+    if lo is not None:
+        bad = arr <= lo if lo_open else arr < lo
+        if np.any(bad):
+            op = ">" if lo_open else ">="
+            raise ValueError(f"{name}={_show(arr[bad])} must be {op} {lo}")
+    if hi is not None and np.any(arr > hi):
+        raise ValueError(f"{name}={_show(arr[arr > hi])} must be <= {hi}")
+
+
+def _show(arr) -> str:
+    flat = np.asarray(arr).reshape(-1)
+    if flat.size == 1:
+        return repr(flat[0].item())
+    return repr(flat[:4].tolist()) + ("..." if flat.size > 4 else "")
+
+
+def default_cell_size(
+    config: PlannerConfig, extent: np.ndarray, corridor_fraction, corridor_width,
+    straight: np.ndarray,
+) -> np.ndarray:
+    """Finest grid-hash cell side (metres) for the densest sampled region.
+
+    Sized so a cell of the densest region expects a third of
+    `cell_capacity` nodes; coarser levels serve sparser regions.
+
+    Args:
+      config: static configuration.
+      extent: [B, 2] map width and height, metres.
+      corridor_fraction: [B] corridor share (0 for PRM).
+      corridor_width: [B] corridor width, metres.
+      straight: [B] start-goal distance, metres.
+
+    Returns:
+      [B] float32 cell sides, metres.
+    """
+    n = config.n_nodes
+    area = np.maximum(extent[:, 0] * extent[:, 1], 1e-12)
+    frac = corridor_fraction if config.method == "astar-prm" else 0.0
+    density = (1.0 - frac) * n / area + frac * n / np.maximum(
+        straight * corridor_width, 1e-12
+    )
+    per_cell = config.cell_capacity / 3.0
+    return np.sqrt(per_cell / np.maximum(density, 1e-12)).astype(np.float32)
+
+
+def _host_clearance(occ, res, origin, xy, reach_cells) -> np.ndarray:
+    """Exact distance (metres) from points to obstacles within a reach.
+
+    Distances beyond `reach_cells` cells are reported as that reach.
+    """
+    h, w = occ.shape
+    out = np.empty(len(xy))
+    r = int(math.ceil(reach_cells)) + 1
+    for i, (x, y) in enumerate(xy):
+        col = (x - origin[0]) / res - 0.5
+        row = h - 0.5 - (y - origin[1]) / res
+        if not (-0.5 < col < w - 0.5 and -0.5 < row < h - 0.5):
+            out[i] = 0.0
+            continue
+        c0, r0 = int(round(col)), int(round(row))
+        rows = np.arange(r0 - r, r0 + r + 1)
+        cols = np.arange(c0 - r, c0 + r + 1)
+        rr, cc = np.meshgrid(rows, cols, indexing="ij")
+        inside = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
+        blocked = ~inside
+        blocked[inside] = occ[rr[inside], cc[inside]]
+        if not blocked.any():
+            out[i] = reach_cells * res
+            continue
+        gx = np.maximum(np.abs(col - cc[blocked]) - 0.5, 0.0)
+        gy = np.maximum(np.abs(row - rr[blocked]) - 0.5, 0.0)
+        out[i] = min(np.sqrt(gx * gx + gy * gy).min(), reach_cells) * res
+    return out
+
+
+def _normalise_keys(keys, batch: int):
+    keys = jnp.asarray(keys) if not isinstance(keys, jax.Array) else keys
+    if jnp.issubdtype(keys.dtype, jax.dtypes.prng_key):
+        if keys.shape != (batch,):
+            raise ValueError(
+                f"keys must have shape [{batch}], got {keys.shape}"
+            )
+        return keys
+    if keys.shape != (batch, 2) or keys.dtype != jnp.uint32:
+        raise ValueError(
+            f"keys must be {batch} typed PRNG keys or a uint32 [{batch}, 2] "
+            f"array, got {keys.dtype} {keys.shape}"
+        )
+    return jax.random.wrap_key_data(keys)
+
+
+def _prepare_maps(grid_maps, batch: int):
+    """Returns (GridMap, map_axis) for one map, a stack, or a list."""
+    if isinstance(grid_maps, GridMap):
+        if grid_maps.batch_shape == ():
+            return grid_maps, None
+        if grid_maps.batch_shape != (batch,):
+            raise ValueError(
+                f"stacked maps have batch shape {grid_maps.batch_shape}, but "
+                f"there are {batch} problems"
+            )
+        return grid_maps, 0
+    if isinstance(grid_maps, Sequence) and all(
+        isinstance(m, GridMap) for m in grid_maps
+    ):
+        if len(grid_maps) != batch:
+            raise ValueError(
+                f"{len(grid_maps)} maps given for {batch} problems"
+            )
+        return stack_maps(grid_maps), 0
+    raise ValueError(
+        "grid_maps must be a GridMap, a stacked GridMap or a list of GridMaps"
+    )
+
+
+def _map_views(grid_map: GridMap, map_axis, batch: int):
+    """Host copies: per-problem (occupancy, resolution, origin) getters."""
+    occ = np.asarray(grid_map.occupancy)
+    res = np.asarray(grid_map.resolution, np.float64)
+    origin = np.asarray(grid_map.origin, np.float64)
+    if map_axis is None:
+        return [(occ, float(res), origin)] * batch
+    return [(occ[i], float(res[i]), origin[i]) for i in range(batch)]
+
+
+def prepare_batch(
+    grid_maps,
+    starts,
+    goals,
+    keys,
+    config: PlannerConfig,
+    *,
+    k=None,
+    radius=0.5,
+    eta=1.0,
+    mu=0.0,
+    corridor_fraction=0.7,
+    corridor_width=None,
+    score_weight=0.5,
+    cell_size=None,
+):
+    """Validates a batch on the host and builds the traced inputs.
+
+    Returns:
+      (keys, grid_map, map_axis, starts, goals, PlanParams, views) where
+      views are host copies of each problem's map (for start/goal checks).
+
+    Raises:
+      ValueError: naming the parameter for shapes that disagree or any
+        invalid parameter value.
+    """
+    if not isinstance(config, PlannerConfig):
+        raise ValueError("config must be a PlannerConfig")
+    starts = _as_points("starts", starts, batch=-1)
+    goals = _as_points("goals", goals, batch=-1)
+    batch = starts.shape[0]
+    if batch < 1:
+        raise ValueError("plan_batch needs at least one problem")
+    if goals.shape != starts.shape:
+        raise ValueError(
+            f"goals shape {goals.shape} does not match starts shape "
+            f"{starts.shape}"
+        )
+    keys = _normalise_keys(keys, batch)
+    grid_map, map_axis = _prepare_maps(grid_maps, batch)
+    views = _map_views(grid_map, map_axis, batch)
+
+    k = config.k_max if k is None else k
+    k_arr = np.asarray(k)
+    if not (
+        np.issubdtype(k_arr.dtype, np.integer)
+        or (
+            np.issubdtype(k_arr.dtype, np.floating)
+            and np.all(np.isfinite(k_arr))
+            and np.all(k_arr == np.round(k_arr))
+        )
+    ):
+        raise ValueError(f"k={_show(k_arr)} must be an integer")
+    k_arr = _param_array("k", k_arr, batch, np.int64)
+    _check_range("k", k_arr, lo=1, hi=config.k_max)
+    if np.any(k_arr > config.k_max):
+        raise ValueError(f"k must be <= k_max={config.k_max}")
+    radius = _param_array("radius", radius, batch, np.float64)
+    _check_range("radius", radius, lo=0.0)
+    eta = _param_array("eta", eta, batch, np.float64)
+    _check_range("eta", eta, lo=1.0)
+    mu = _param_array("mu", mu, batch, np.float64)
+    _check_range("mu", mu, lo=0.0)
+    frac = _param_array("corridor_fraction", corridor_fraction, batch, float)
+    _check_range("corridor_fraction", frac, lo=0.0, hi=1.0)
+    straight = np.linalg.norm(goals - starts, axis=1)
+    if corridor_width is None:
+        width = np.maximum(0.25 * straight, 1e-6)
+    else:
+        width = _param_array("corridor_width", corridor_width, batch, float)
+        _check_range("corridor_width", width, lo=0.0, lo_open=True)
+    sw = _param_array("score_weight", score_weight, batch, float)
+    _check_range("score_weight", sw, lo=0.0)
+    extent = np.array(
+        [
+            [occ.shape[1] * res, occ.shape[0] * res]
+            for occ, res, _ in views
+        ]
+    )
+    if cell_size is None:
+        cell = default_cell_size(config, extent, frac, width, straight)
+    else:
+        cell = _param_array("cell_size", cell_size, batch, float)
+        _check_range("cell_size", cell, lo=0.0, lo_open=True)
+    params = PlanParams(
+        k=jnp.asarray(k_arr, jnp.int32),
+        radius=jnp.asarray(radius, jnp.float32),
+        eta=jnp.asarray(eta, jnp.float32),
+        mu=jnp.asarray(mu, jnp.float32),
+        corridor_fraction=jnp.asarray(frac, jnp.float32),
+        corridor_width=jnp.asarray(width, jnp.float32),
+        score_weight=jnp.asarray(sw, jnp.float32),
+        cell_size=jnp.asarray(cell, jnp.float32),
+    )
+    return (
+        keys,
+        grid_map,
+        map_axis,
+        jnp.asarray(starts, jnp.float32),
+        jnp.asarray(goals, jnp.float32),
+        params,
+        views,
+    )
+
+
+def plan_batch(
+    grid_maps,
+    starts,
+    goals,
+    keys,
+    config: PlannerConfig,
+    *,
+    k=None,
+    radius=0.5,
+    eta=1.0,
+    mu=0.0,
+    corridor_fraction=0.7,
+    corridor_width=None,
+    score_weight=0.5,
+    cell_size=None,
+) -> PlanResult:
+    """Plans B problems in one compiled call.
+
+    Args:
+      grid_maps: one `GridMap` shared by all problems, a stacked `GridMap`
+        with leading axis B, or a list of B maps (padded and stacked).
+      starts: [B, 2] world metres.
+      goals: [B, 2] world metres.
+      keys: [B] typed PRNG keys (`jax.random.split(key, B)`) or uint32
+        [B, 2].
+      config: static `PlannerConfig`.
+      k: neighbours per node, <= config.k_max (default k_max).
+      radius: robot radius (plus margin), metres, >= 0.
+      eta: heuristic weight >= 1 (1: optimal on the roadmap).
+      mu: clearance potential weight >= 0 (Eq. 2, last line).
+      corridor_fraction: share of nodes sampled in the start-goal corridor
+        (A*-PRM; the paper's ~0.7).
+      corridor_width: full corridor width, metres (default a quarter of the
+        start-goal distance).
+      score_weight: weight of |h(v) - h_u| in Eq. 1 (paper: 0.5).
+      cell_size: finest grid-hash cell side, metres (default: from the
+        sampling density).
+      Each keyword parameter is a scalar or a length-B array; all traced.
+
+    Returns:
+      `PlanResult` with a leading axis B. A problem whose start or goal is
+      invalid gets success False and its status bits; the rest of the batch
+      is unaffected.
+
+    Raises:
+      ValueError: for shapes that disagree or invalid parameter values.
+    """
+    keys, grid_map, map_axis, s, g, params, _ = prepare_batch(
+        grid_maps,
+        starts,
+        goals,
+        keys,
+        config,
+        k=k,
+        radius=radius,
+        eta=eta,
+        mu=mu,
+        corridor_fraction=corridor_fraction,
+        corridor_width=corridor_width,
+        score_weight=score_weight,
+        cell_size=cell_size,
+    )
+    return _plan_jit(keys, grid_map, s, g, params, config, map_axis)
+
+
+def _check_endpoint(name, xy, occ, res, origin, radius):
+    h, w = occ.shape
+    x, y = xy
+    lo = origin
+    hi = origin + np.array([w, h]) * res
+    if not (lo[0] <= x <= hi[0] and lo[1] <= y <= hi[1]):
+        raise ValueError(
+            f"{name}=({x:g}, {y:g}) is off the map, which spans x in "
+            f"[{lo[0]:g}, {hi[0]:g}] and y in [{lo[1]:g}, {hi[1]:g}]"
+        )
+    d = _host_clearance(occ, res, origin, np.array([xy]), radius / res + 2)[0]
+    if d <= radius:
+        where = "inside an obstacle" if d == 0 else (
+            f"{d:.3g} m from an obstacle, within the radius {radius:g} m"
+        )
+        raise ValueError(f"{name}=({x:g}, {y:g}) is {where}")
+
+
+def plan(
+    grid_map: GridMap,
+    start,
+    goal,
+    key,
+    config: PlannerConfig | None = None,
+    *,
+    k=None,
+    radius=0.5,
+    eta=1.0,
+    mu=0.0,
+    corridor_fraction=0.7,
+    corridor_width=None,
+    score_weight=0.5,
+    cell_size=None,
+) -> PlanResult:
+    """Plans one problem.
+
+    Args:
+      grid_map: a single `GridMap`.
+      start: (x, y) world metres.
+      goal: (x, y) world metres.
+      key: a PRNG key (typed or uint32 [2]); no default.
+      config: static `PlannerConfig` (default `PlannerConfig()`).
+      k, radius, eta, mu, corridor_fraction, corridor_width, score_weight,
+        cell_size: scalars, as in `plan_batch`.
+
+    Returns:
+      An unbatched `PlanResult`.
+
+    Raises:
+      ValueError: for a start or goal off the map, inside an obstacle or
+        within the radius of one, start equal to goal, NaN coordinates, or
+        any invalid parameter; raised before anything is traced.
+
+    Examples:
+      >>> import jax, numpy as np
+      >>> m = GridMap.from_occupancy(np.zeros((20, 20), bool))
+      >>> cfg = PlannerConfig(n_nodes=64, k_max=8)
+      >>> r = plan(m, (2.0, 2.0), (18.0, 17.0), jax.random.key(0), cfg)
+      >>> bool(r.success)
+      True
+    """
+    config = PlannerConfig() if config is None else config
+    if not isinstance(grid_map, GridMap) or grid_map.batch_shape:
+        raise ValueError("plan needs a single (unbatched) GridMap")
+    start = _as_points("start", start, None)
+    goal = _as_points("goal", goal, None)
+    for name, p in (("start", start), ("goal", goal)):
+        if not np.all(np.isfinite(p)):
+            raise ValueError(f"{name}={tuple(p)} must be finite")
+    if np.array_equal(start, goal):
+        raise ValueError(f"start equals goal: {tuple(start)}")
+    key = jnp.asarray(key) if not isinstance(key, jax.Array) else key
+    if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
+        if key.shape != ():
+            raise ValueError(f"key must be a single key, got {key.shape}")
+        keys = key[None]
+    else:
+        if key.shape != (2,) or key.dtype != jnp.uint32:
+            raise ValueError(
+                "key must be a typed PRNG key or a uint32 [2] array"
+            )
+        keys = key[None]
+    for name, value in (
+        ("radius", radius),
+        ("eta", eta),
+        ("mu", mu),
+        ("corridor_fraction", corridor_fraction),
+        ("score_weight", score_weight),
+        ("k", k),
+        ("corridor_width", corridor_width),
+        ("cell_size", cell_size),
+    ):
+        if value is not None and np.ndim(value) != 0:
+            raise ValueError(f"{name} must be a scalar for plan")
+    keys_b, gm, map_axis, s, g, params, views = prepare_batch(
+        grid_map,
+        start[None],
+        goal[None],
+        keys,
+        config,
+        k=k,
+        radius=radius,
+        eta=eta,
+        mu=mu,
+        corridor_fraction=corridor_fraction,
+        corridor_width=corridor_width,
+        score_weight=score_weight,
+        cell_size=cell_size,
+    )
+    occ, res, origin = views[0]
+    r = float(np.asarray(params.radius)[0])
+    _check_endpoint("start", start, occ, res, origin, r)
+    _check_endpoint("goal", goal, occ, res, origin, r)
+    batched = _plan_jit(keys_b, gm, s, g, params, config, map_axis)
+    return jax.tree.map(lambda x: x[0], batched)

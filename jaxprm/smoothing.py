@@ -1,0 +1,536 @@
+"""Path smoothing: the paper's Eq. 2 trajectory cost and its optimisation.
+
+The paper (Eq. 2) scores a trajectory tau by
+
+    w1 * int |tau'(t)| dt  +  w2 * max_t 1 / d(tau(t))  +  w3 * int kappa^2 dt
+
+(path length, safety margin, smoothness), with d the distance to the
+obstacles and kappa the curvature. `trajectory_cost` discretises it on a
+polyline of M waypoints q_0..q_{M-1} (world metres):
+
+* length: sum_i |q_{i+1} - q_i|, with a norm whose gradient is finite (0) at
+  coincident waypoints;
+* safety: d is the distance field (bilinear lookup of `GridMap.sdf`, metres)
+  minus the robot `radius`, taken at the M waypoints and the M - 1 segment
+  midpoints. 1/d has a pole at d = 0 and the wrong sign below, so d is
+  replaced by the smooth hinge
+
+      d_eff = (d + sqrt(d^2 + 4 s^2)) / 2      (s = `softness`, metres)
+
+  (s times the squareplus of d / s): d_eff = d + O(s^2 / d) for d >> s,
+  d_eff = s at d = 0, d_eff ~ s^2 / |d| for d << -s. Hence 1 / d_eff ~ 1 / d
+  away from obstacles, 1 / s at the radius, and it keeps growing (linearly,
+  with slope 1 / s^2) as a point goes deeper; the value and its gradient
+  are finite everywhere and smooth. The maximum over the points is the
+  log-sum-exp smooth maximum with temperature T (1/m):
+
+      smax = T * log sum_j exp(phi_j / T),   phi_j = 1 / d_eff(q_j),
+
+  an upper bound of the true maximum by at most T * log(2M - 1), whose
+  gradient is a softmax-weighted mix of the closest points' gradients;
+* smoothness: the integral of kappa^2 over arc length, discretised at the
+  interior vertices as sum_i (theta_i / l_i)^2 * l_i = sum_i theta_i^2 / l_i,
+  with theta_i the signed turning angle at q_i (atan2 of the cross and dot
+  products of the adjacent segments) and l_i the mean of their lengths (the
+  arc length attributed to q_i). A turn next to a zero-length segment
+  (no heading) counts as 0.
+
+Coincident waypoints, points on or inside obstacles and points off the map
+give finite values and gradients. The cost is differentiable in the
+waypoints, in the weights (a `SmoothingWeights` pytree of arrays) and in
+the distance field `grid_map.sdf`.
+
+`smooth_path` minimises the cost over the interior waypoints with any
+`optax.GradientTransformation` inside `lax.scan`, endpoints pinned, and
+returns the best iterate. The canonical pipeline for one shortcut path,
+vmapped over a batch::
+
+    waypoints = resample_path(points, count, 128)
+    result = smooth_path(waypoints, grid_map, radius=r)
+    # certify result.waypoints (collision.certify_segments) before use
+
+`bspline_path` is the alternative, optimisation-free smoother: a clamped
+uniform cubic B-spline with the path's vertices as control points.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+
+from .maps import GridMap, safe_norm, sdf_at, world_to_pixel
+from .metrics import MIN_SEGMENT_M
+
+# Temperature (1/m) of the log-sum-exp smooth maximum of 1/d_eff.
+DEFAULT_TEMPERATURE = 0.1
+# Softness s (metres) of the clearance hinge d_eff.
+DEFAULT_SOFTNESS = 0.25
+# Adam step size, metres per step (see DEFAULT_WEIGHTS).
+DEFAULT_LEARNING_RATE = 0.05
+
+
+class SmoothingWeights(NamedTuple):
+    """Weights of the Eq. 2 trajectory cost (traced; a pytree of scalars).
+
+    The cost is in metres of path length: `length` is dimensionless,
+    `safety` multiplies 1/m (so it is in m^2) and `curvature` multiplies
+    rad^2/m (so it is in m^2/rad^2).
+    """
+
+    length: Any  # [] w1, float
+    safety: Any  # [] w2, float, m^2
+    curvature: Any  # [] w3, float, m^2 / rad^2
+
+
+# Chosen on a warehouse-like map with 1 m cells (experiments/
+# bench_smoothing.py): with w1 = 1 a corner hugged by a shortcut path feels
+# a pull of about 2 sin(theta / 2) toward the obstacle and the safety term
+# pushes back with about w2 / d_eff^2 spread over the closest points, so
+# w2 = 4 m^2 balances a few tight corners at a clearance of the order of
+# 1 m; w3 = 2 m^2 / rad^2 makes a 90 degree corner cut into 128 waypoints
+# (spacing of several metres) worth a few metres of length, enough to round
+# corners without pulling the path off its homotopy class.
+DEFAULT_WEIGHTS = SmoothingWeights(length=1.0, safety=4.0, curvature=2.0)
+
+
+class SmoothResult(NamedTuple):
+    """Result of `smooth_path` (vmap adds leading axes)."""
+
+    waypoints: jax.Array  # [M, 2], float32, metres; the best iterate
+    cost_history: jax.Array  # [steps], float32, cost of iterate k
+    cost_before: jax.Array  # [], float32, cost of the input waypoints
+    cost_after: jax.Array  # [], float32, cost of `waypoints`
+
+
+def _check_waypoints(waypoints: jax.Array) -> None:
+    if waypoints.ndim != 2 or waypoints.shape[-1] != 2:
+        raise ValueError(
+            f"waypoints must have shape [M, 2], got {waypoints.shape}"
+        )
+    if waypoints.shape[0] < 2:
+        raise ValueError(
+            f"waypoints needs M >= 2 points, got M={waypoints.shape[0]}"
+        )
+
+
+def _corner_table(grid_map: GridMap, dtype) -> jax.Array:
+    """The four bilinear corner values of every cell, [H * W, 4].
+
+    Row r * W + c holds the field at (r, c), (r, c + 1), (r + 1, c) and
+    (r + 1, c + 1), clamped at the last row and column as `maps.sdf_at`
+    clamps them, so a lookup costs one gather of four adjacent values
+    instead of four gathers. `smooth_path` builds it once, outside its
+    loop; it is differentiable in the field.
+    """
+    s = jnp.pad(grid_map.sdf.astype(dtype), ((0, 1), (0, 1)), mode="edge")
+    corners = [s[:-1, :-1], s[:-1, 1:], s[1:, :-1], s[1:, 1:]]
+    return jnp.stack(corners, axis=-1).reshape(-1, 4)
+
+
+def _field_from_table(
+    grid_map: GridMap, table: jax.Array, xy: jax.Array
+) -> jax.Array:
+    """`maps.sdf_at` through a `_corner_table`: the same arithmetic.
+
+    Tests hold it equal to `sdf_at`.
+
+    Args:
+      grid_map: a single map.
+      table: [H * W, 4] from `_corner_table`.
+      xy: [..., 2] world (x, y) in metres.
+
+    Returns:
+      [...] distance-field value in metres.
+    """
+    h, w = grid_map.shape
+    p = world_to_pixel(grid_map, xy)
+    hi = jnp.broadcast_to(jnp.array([w - 1, h - 1], p.dtype), p.shape)
+    pc = jnp.clip(p, 0.0, hi)
+    excess = safe_norm(p - pc) * grid_map.resolution
+    c0 = jnp.clip(jnp.floor(pc), 0.0, jnp.maximum(hi - 1.0, 0.0))
+    frac = pc - c0
+    i0 = c0.astype(jnp.int32)
+    v = table[i0[..., 1] * w + i0[..., 0]]  # [..., 4]
+    fx, fy = frac[..., 0], frac[..., 1]
+    top = v[..., 0] * (1 - fx) + v[..., 1] * fx
+    bottom = v[..., 2] * (1 - fx) + v[..., 3] * fx
+    return top * (1 - fy) + bottom * fy - excess
+
+
+def inverse_clearance(d: jax.Array, softness) -> jax.Array:
+    """1 / d_eff with d_eff = (d + sqrt(d^2 + 4 s^2)) / 2, computed stably.
+
+    Args:
+      d: [...] clearance beyond the robot radius, metres (any sign).
+      softness: [] s > 0, metres.
+
+    Returns:
+      [...] 1/m, positive, finite and smooth: about 1/d for d >> s, 1/s at
+      d = 0, (|d| + sqrt(d^2 + 4 s^2)) / (2 s^2) ~ |d| / s^2 for d << 0.
+    """
+    s = jnp.asarray(softness, d.dtype)
+    root = jnp.sqrt(d * d + 4.0 * s * s)
+    # Two algebraically equal forms, each free of cancellation on its side.
+    above = 2.0 / (jnp.maximum(d, 0.0) + root)
+    below = (root - jnp.minimum(d, 0.0)) / (2.0 * s * s)
+    return jnp.where(d > 0, above, below)
+
+
+def _turning_angles(waypoints: jax.Array):
+    """Signed turning angles and local arc lengths at interior vertices.
+
+    Returns:
+      theta [M-2] radians (0 next to a zero-length segment), local [M-2]
+      metres (guarded to 1 where theta is forced to 0), seg [M-1] metres.
+    """
+    delta = waypoints[1:] - waypoints[:-1]
+    seg = safe_norm(delta)
+    a, b = delta[:-1], delta[1:]
+    cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    dot = jnp.sum(a * b, axis=-1)
+    degenerate = (seg[:-1] <= MIN_SEGMENT_M) | (seg[1:] <= MIN_SEGMENT_M)
+    # atan2 has no gradient at (0, 0): feed it (0, 1) there instead.
+    theta = jnp.arctan2(
+        jnp.where(degenerate, 0.0, cross), jnp.where(degenerate, 1.0, dot)
+    )
+    local = jnp.where(degenerate, 1.0, 0.5 * (seg[:-1] + seg[1:]))
+    return theta, local, seg
+
+
+def trajectory_cost(
+    waypoints: jax.Array,
+    grid_map: GridMap,
+    weights: SmoothingWeights = DEFAULT_WEIGHTS,
+    *,
+    radius=0.0,
+    temperature=DEFAULT_TEMPERATURE,
+    softness=DEFAULT_SOFTNESS,
+    lipschitz: bool = True,
+) -> jax.Array:
+    """The paper's Eq. 2 cost of a polyline (see the module docstring).
+
+    Args:
+      waypoints: [M, 2] world metres, M >= 2 static.
+      grid_map: a single map; differentiable in `grid_map.sdf`.
+      weights: `SmoothingWeights` (w1, w2, w3), scalars or [] arrays.
+      radius: [] robot radius in metres, subtracted from the distance field.
+      temperature: [] T > 0 of the smooth maximum, 1/m.
+      softness: [] s > 0 of the clearance hinge, metres.
+
+    Returns:
+      [] cost in metres (dtype of the waypoints, at least float32):
+      w1 * length + w2 * smax(1 / d_eff) + w3 * sum(theta^2 / l).
+
+    Raises:
+      ValueError: if waypoints is not [M, 2] with M >= 2.
+
+    Examples:
+      >>> import numpy as np, jax.numpy as jnp
+      >>> m = GridMap.from_occupancy(np.zeros((10, 10), bool))
+      >>> q = jnp.array([[2.0, 5.0], [5.0, 5.0], [8.0, 5.0]])
+      >>> c = trajectory_cost(q, m, SmoothingWeights(1.0, 0.0, 1.0))
+      >>> round(float(c), 4)
+      6.0
+    """
+    _check_waypoints(waypoints)
+    dtype = jnp.result_type(waypoints, grid_map.sdf, jnp.float32)
+    q = jnp.asarray(waypoints, dtype)
+    return _cost(
+        q,
+        lambda xy: sdf_at(grid_map, xy),
+        weights,
+        radius,
+        temperature,
+        softness,
+        lipschitz,
+    )
+
+
+def _cost(q, field, weights, radius, temperature, softness, lipschitz):
+    """`trajectory_cost` with the distance lookup `field` (xy -> metres)."""
+    dtype = q.dtype
+    w1, w2, w3 = (jnp.asarray(w, dtype) for w in weights)
+    theta, local, seg = _turning_angles(q)
+    length = jnp.sum(seg)
+
+    mid = 0.5 * (q[1:] + q[:-1])
+    probe = jnp.concatenate([q, mid], axis=0)  # [2M-1, 2]
+    d = field(probe) - jnp.asarray(radius, dtype)
+    if lipschitz:
+        # Lower bound over each half-segment between two probes a distance
+        # h apart: min_t max(d_a - t, d_b - (h - t)) = (d_a + d_b - h) / 2.
+        m = q.shape[0]
+        d_vertex, d_mid = d[:m], d[m:]
+        half = 0.5 * seg
+        d = jnp.concatenate(
+            [
+                0.5 * (d_vertex[:-1] + d_mid - half),
+                0.5 * (d_vertex[1:] + d_mid - half),
+            ]
+        )
+    phi = inverse_clearance(d, softness)
+    t = jnp.asarray(temperature, dtype)
+    safety = t * jax.nn.logsumexp(phi / t)
+
+    bending = jnp.sum(theta * theta / local)
+    return w1 * length + w2 * safety + w3 * bending
+
+
+def smooth_path(
+    waypoints: jax.Array,
+    grid_map: GridMap,
+    *,
+    optimizer: optax.GradientTransformation | None = None,
+    steps: int = 200,
+    weights: SmoothingWeights = DEFAULT_WEIGHTS,
+    radius=0.0,
+    temperature=DEFAULT_TEMPERATURE,
+    softness=DEFAULT_SOFTNESS,
+    lipschitz: bool = True,
+) -> SmoothResult:
+    """Minimises `trajectory_cost` over the interior waypoints.
+
+    Calls `optimizer.init` once and runs `optimizer.update` plus
+    `optax.apply_updates` for `steps` iterations inside `lax.scan`. The
+    optimizer is wrapped in `optax.apply_if_finite`, so a step with a
+    non-finite gradient is skipped. Both endpoints stay bit-exact: the
+    objective re-inserts them (so their gradient is exactly 0) and they are
+    re-inserted after each update (weight decay and the like cannot move
+    them). The best iterate seen, the input included, is returned, so
+    `cost_after <= cost_before` always.
+
+    Every `optax.GradientTransformation` works (adam, sgd with a schedule,
+    chains). Optimizers that need the value, the gradient or the objective
+    at update time (`optax.lbfgs`, `optax.scale_by_zoom_linesearch`) get
+    them as the extra arguments `value`, `grad` and `value_fn`.
+
+    Args:
+      waypoints: [M, 2] float32 world metres, M >= 2 static; for instance
+        `resample_path(points, count, M)`.
+      grid_map: a single map.
+      optimizer: static; default `optax.adam(DEFAULT_LEARNING_RATE)`, with
+        a step of 0.05 m.
+      steps: static number of iterations (>= 0).
+      weights: `SmoothingWeights` (traced).
+      radius: [] robot radius in metres (traced).
+      temperature: [] see `trajectory_cost` (traced).
+      softness: [] see `trajectory_cost` (traced).
+
+    Returns:
+      A `SmoothResult`. `cost_history[k]` is the cost of iterate k (k = 0
+      the input), before its update. The result is not certified: check it
+      with `collision.certify_segments`.
+
+    Raises:
+      ValueError: for waypoints that are not [M, 2] with M >= 2 or a
+        negative `steps`.
+
+    Examples:
+      >>> import functools, jax, numpy as np, jax.numpy as jnp
+      >>> m = GridMap.from_occupancy(np.zeros((12, 12), bool))
+      >>> q = jnp.array([[2.0, 2.0], [4.0, 9.0], [10.0, 10.0]])
+      >>> q = resample_path(q, 3, 16)
+      >>> run = jax.jit(functools.partial(smooth_path, steps=50))
+      >>> out = run(q, m)
+      >>> bool(out.cost_after <= out.cost_before)
+      True
+    """
+    _check_waypoints(waypoints)
+    if steps < 0:
+        raise ValueError(f"steps={steps} must be >= 0")
+    if optimizer is None:
+        optimizer = optax.adam(DEFAULT_LEARNING_RATE)
+    # Never accept a non-finite update: the state would stay non-finite.
+    tx = optax.apply_if_finite(optimizer, max_consecutive_errors=steps + 1)
+
+    def pin(q):
+        return q.at[0].set(start).at[-1].set(goal)
+
+    dtype = jnp.result_type(waypoints, grid_map.sdf, jnp.float32)
+    waypoints = jnp.asarray(waypoints, dtype)
+    table = _corner_table(grid_map, dtype)
+    start, goal = waypoints[0], waypoints[-1]
+
+    def field(xy):
+        return _field_from_table(grid_map, table, xy)
+
+    def objective(q):
+        return _cost(
+            pin(q), field, weights, radius, temperature, softness, lipschitz
+        )
+
+    value_and_grad = jax.value_and_grad(objective)
+    cost_before = objective(waypoints)
+
+    def step(carry, _):
+        q, opt_state, best_q, best_cost = carry
+        value, grad = value_and_grad(q)
+        better = value < best_cost  # False for NaN
+        best_q = jnp.where(better, q, best_q)
+        best_cost = jnp.where(better, value, best_cost)
+        updates, opt_state = tx.update(
+            grad, opt_state, q, value=value, grad=grad, value_fn=objective
+        )
+        q = pin(optax.apply_updates(q, updates))
+        return (q, opt_state, best_q, best_cost), value
+
+    carry = (waypoints, tx.init(waypoints), waypoints, cost_before)
+    (q, _, best_q, best_cost), history = jax.lax.scan(
+        step, carry, None, length=steps
+    )
+    final_cost = objective(q)
+    better = final_cost < best_cost
+    best_q = jnp.where(better, q, best_q)
+    best_cost = jnp.where(better, final_cost, best_cost)
+    return SmoothResult(
+        waypoints=pin(best_q),
+        cost_history=history,
+        cost_before=cost_before,
+        cost_after=best_cost,
+    )
+
+
+def _check_path(points: jax.Array, count, num_waypoints: int) -> None:
+    if points.ndim != 2 or points.shape[-1] != 2 or points.shape[0] < 1:
+        raise ValueError(
+            f"points must have shape [P, 2] with P >= 1, got {points.shape}"
+        )
+    if jnp.ndim(count) != 0:
+        raise ValueError(
+            f"count must be a scalar, got shape {jnp.shape(count)}"
+        )
+    if num_waypoints < 2:
+        raise ValueError(f"num_waypoints={num_waypoints} must be >= 2")
+
+
+def _clean(points: jax.Array, count):
+    """Padding (index >= count) replaced by the last valid vertex."""
+    p = points.shape[0]
+    count = jnp.clip(jnp.asarray(count, jnp.int32), 1, p)
+    last = points[count - 1]
+    valid = jnp.arange(p) < count
+    return jnp.where(valid[:, None], points, last[None, :]), count
+
+
+def resample_path(points: jax.Array, count, num_waypoints: int) -> jax.Array:
+    """Points evenly spaced by arc length along a padded polyline.
+
+    Args:
+      points: [P, 2] float32 world metres; entries >= count are ignored
+        (NaN included).
+      count: [] int32, valid vertices (>= 1; values below are read as 1).
+      num_waypoints: static M >= 2.
+
+    Returns:
+      [M, 2] float32: point k at arc length k / (M - 1) of the valid part;
+      the first and last are exactly points[0] and points[count - 1]. With
+      count == 1 or a zero-length path every point is points[0].
+
+    Raises:
+      ValueError: for points that are not [P, 2] or M < 2.
+
+    Examples:
+      >>> import jax.numpy as jnp
+      >>> pts = jnp.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0]])
+      >>> resample_path(pts, 3, 5)[:, 0].tolist()
+      [0.0, 1.0, 2.0, 2.0, 2.0]
+    """
+    _check_path(points, count, num_waypoints)
+    pts, count = _clean(points, count)
+    p = pts.shape[0]
+    first, last = pts[0], pts[count - 1]
+    if p == 1:
+        return jnp.broadcast_to(first, (num_waypoints, 2))
+    seg = safe_norm(pts[1:] - pts[:-1])  # padding segments have length 0
+    cum = jnp.concatenate([jnp.zeros((1,), seg.dtype), jnp.cumsum(seg)])
+    total = cum[-1]
+    target = total * jnp.linspace(0.0, 1.0, num_waypoints, dtype=seg.dtype)
+    i = jnp.searchsorted(cum, target, side="right") - 1
+    i = jnp.clip(i, 0, p - 2)
+    has_length = seg[i] > 0
+    t = (target - cum[i]) / jnp.where(has_length, seg[i], 1.0)
+    t = jnp.where(has_length, jnp.clip(t, 0.0, 1.0), 0.0)
+    out = pts[i] + t[:, None] * (pts[i + 1] - pts[i])
+    return out.at[0].set(first).at[-1].set(last)
+
+
+def bspline_path(points: jax.Array, count, num_waypoints: int) -> jax.Array:
+    """Clamped uniform cubic B-spline with the path vertices as control points.
+
+    The curve starts at the first vertex, ends at the last, is tangent to
+    the first and last segments and cuts every corner (OMPL's B-spline
+    smoothing idea: a C2 curve through the path's corners). It lies in the
+    convex hull of every four consecutive control points, so it never
+    strays further from the polyline than the corners it cuts; it is not
+    certified collision-free. With n = count control points the knot vector
+    is [0, 0, 0, 0, 1/(n-3), ..., (n-4)/(n-3), 1, 1, 1, 1] and the curve is
+    sampled at M parameter values u = k / (M - 1), evaluated with de Boor's
+    algorithm over the padded control array (fixed shape, span from count).
+    With count == 3 the curve is the quadratic one (the three vertices'
+    Bezier curve, as a cubic by degree elevation); with count <= 2 it is the
+    straight segment, evenly resampled (`resample_path`).
+
+    Args:
+      points: [P, 2] float32 world metres; entries >= count are ignored.
+      count: [] int32, valid vertices (>= 1).
+      num_waypoints: static M >= 2.
+
+    Returns:
+      [M, 2] float32; the first and last are exactly points[0] and
+      points[count - 1].
+
+    Raises:
+      ValueError: for points that are not [P, 2] or M < 2.
+    """
+    _check_path(points, count, num_waypoints)
+    pts, count = _clean(points, count)
+    straight = resample_path(pts, count, num_waypoints)
+    p = pts.shape[0]
+    if p < 3:
+        return straight
+    first, last = pts[0], pts[count - 1]
+    # Control points: the vertices, or for count == 3 the cubic form of the
+    # quadratic Bezier curve, (P0, (P0 + 2 P1) / 3, (2 P1 + P2) / 3, P2).
+    cap = max(p, 4)
+    ctrl = jnp.concatenate([pts, jnp.broadcast_to(last, (cap - p, 2))], axis=0)
+    elevated = jnp.stack(
+        [
+            pts[0],
+            (pts[0] + 2.0 * pts[1]) / 3.0,
+            (2.0 * pts[1] + pts[2]) / 3.0,
+            pts[2],
+        ]
+    )
+    quadratic = count == 3
+    ctrl = jnp.where(quadratic, ctrl.at[:4].set(elevated), ctrl)
+    n = jnp.where(quadratic, 4, count)
+    n_spans = jnp.maximum(n - 3, 1).astype(pts.dtype)
+
+    def knot(j):
+        return jnp.clip((j - 3).astype(pts.dtype) / n_spans, 0.0, 1.0)
+
+    u = jnp.linspace(0.0, 1.0, num_waypoints, dtype=pts.dtype)
+    span = jnp.floor(u * n_spans).astype(jnp.int32) + 3
+    span = jnp.clip(span, 3, jnp.maximum(n - 1, 3))  # [M]
+    # de Boor: d_j = ctrl[span - 3 + j], j = 0..3.
+    idx = span[:, None] - 3 + jnp.arange(4)[None, :]  # [M, 4]
+    d = ctrl[jnp.clip(idx, 0, cap - 1)]  # [M, 4, 2]
+    for r in range(1, 4):
+        new = [d[:, j] for j in range(4)]
+        for j in range(3, r - 1, -1):
+            lo = knot(span + j - 3)
+            hi = knot(span + j + 1 - r)
+            den = hi - lo
+            alpha = jnp.where(
+                den > 0, (u - lo) / jnp.where(den > 0, den, 1.0), 0.0
+            )
+            new[j] = (1.0 - alpha)[:, None] * d[:, j - 1] + alpha[:, None] * d[
+                :, j
+            ]
+        d = jnp.stack(new, axis=1)
+    curve = d[:, 3]
+    curve = curve.at[0].set(first).at[-1].set(last)
+    return jnp.where(count <= 2, straight, curve)

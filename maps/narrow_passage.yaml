@@ -1,0 +1,9 @@
+image: narrow_passage.pgm
+mode: trinary
+resolution: 0.1
+origin: [0.0, 0.0, 0.0]
+negate: 0
+occupied_thresh: 0.65
+free_thresh: 0.196
+reference_start: [20, 60]
+reference_goal: [100, 60]

@@ -1,0 +1,9 @@
+image: office.pgm
+mode: trinary
+resolution: 0.05
+origin: [0.0, 0.0, 0.0]
+negate: 0
+occupied_thresh: 0.65
+free_thresh: 0.196
+reference_start: [60, 120]
+reference_goal: [730, 400]

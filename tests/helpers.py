@@ -1,0 +1,34 @@
+"""Shared test helpers: small maps and tolerances keyed by dtype."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from jaxprm.maps import GridMap
+
+# Tolerances by dtype, relaxed on accelerators by the caller if needed.
+TOLERANCE = {np.float32: 1e-5, np.float64: 1e-10}
+
+
+def room_map(h=40, w=60, res=0.5, origin=(0.0, 0.0), wall_col=None):
+    """A walled room with an optional inner wall that has a gap."""
+    occ = np.zeros((h, w), bool)
+    occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
+    if wall_col is not None:
+        occ[: h * 2 // 3, wall_col] = True
+    return GridMap.from_occupancy(occ, res, origin), occ
+
+
+def walled_goal_map(h=30, w=30):
+    """A map whose right part is sealed off by a full-height wall."""
+    occ = np.zeros((h, w), bool)
+    occ[:, w // 2] = True
+    return GridMap.from_occupancy(occ, 1.0), occ
+
+
+def random_block_map(rng, h=40, w=50, n_blocks=12, res=1.0):
+    occ = np.zeros((h, w), bool)
+    for _ in range(n_blocks):
+        r0, c0 = rng.integers(0, h - 3), rng.integers(0, w - 3)
+        occ[r0 : r0 + rng.integers(1, 8), c0 : c0 + rng.integers(1, 8)] = True
+    return occ

@@ -1,0 +1,125 @@
+"""The segment certificate and point bounds against the exact oracle."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from jaxprm.collision import (
+    certify_segments,
+    clearance_lower_bound,
+    points_free,
+)
+from jaxprm.maps import GridMap
+
+from oracle import ObstacleOracle
+
+RES, ORIGIN = 0.5, (1.0, -2.0)
+
+
+def make_map(seed, h=30, w=40, density=0.15):
+    rng = np.random.default_rng(seed)
+    occ = rng.random((h, w)) < density
+    occ[10, :] = True
+    occ[12, :] = True
+    occ[11, :] = False  # a corridor one cell wide
+    return occ, GridMap.from_occupancy(occ, RES, ORIGIN)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_clearance_bound_never_exceeds_truth(seed):
+    occ, m = make_map(seed)
+    oracle = ObstacleOracle(occ, RES, ORIGIN)
+    rng = np.random.default_rng(seed)
+    pts = rng.uniform([0, -3], [22, 14], size=(4000, 2)).astype(np.float32)
+    lb = np.asarray(jax.jit(clearance_lower_bound)(m, jnp.asarray(pts)))
+    truth = oracle.distance(pts)
+    assert np.all(lb <= truth + 1e-5)
+    # Exact within the window (one cell here).
+    near = truth < 0.9 * RES
+    np.testing.assert_allclose(lb[near], truth[near], atol=1e-5)
+    # Within sqrt(2) cells elsewhere.
+    assert np.all(truth - lb <= np.sqrt(2) * RES + 1e-5)
+
+
+@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("radius", [0.0, 0.125, 0.6])
+def test_segments_never_accept_collisions(seed, radius):
+    occ, m = make_map(seed)
+    oracle = ObstacleOracle(occ, RES, ORIGIN)
+    rng = np.random.default_rng(100 + seed)
+    a = rng.uniform([0, -3], [22, 14], size=(1500, 2)).astype(np.float32)
+    b = (a + rng.normal(size=a.shape) * 3).astype(np.float32)
+    check = jax.jit(certify_segments, static_argnames=("buffer_size",))(
+        m, jnp.asarray(a), jnp.asarray(b), radius, buffer_size=1500
+    )
+    free = np.asarray(check.free)
+    truth = np.array(
+        [oracle.segment_distance(p, q) > radius for p, q in zip(a, b)]
+    )
+    assert not np.any(free & ~truth)
+    if radius < RES:
+        # Below one cell the exact window makes the check tight.
+        assert free.sum() >= 0.8 * truth.sum()
+
+
+def test_one_cell_corridor_passable_for_quarter_cell_radius():
+    occ, m = make_map(0)
+    y = ORIGIN[1] + (occ.shape[0] - 11 - 0.5) * RES
+    a = np.array([[ORIGIN[0] + 0.6, y]], np.float32)
+    b = np.array([[ORIGIN[0] + 0.5 * 39.5 - 0.3, y]], np.float32)
+    short_b = np.array([[ORIGIN[0] + 6.0, y]], np.float32)
+    r = 0.25 * RES
+    assert bool(certify_segments(m, a, short_b, r).free[0])
+    assert bool(certify_segments(m, a, b, r, dense_samples=256).free[0])
+    # A radius of half a cell no longer fits.
+    assert not bool(certify_segments(m, a, short_b, 0.5 * RES).free[0])
+
+
+def test_buffer_overflow_rejects_and_flags():
+    occ, m = make_map(1)
+    y = ORIGIN[1] + (occ.shape[0] - 11 - 0.5) * RES
+    a = np.tile(np.array([[ORIGIN[0] + 0.6, y]], np.float32), (4, 1))
+    b = np.tile(np.array([[ORIGIN[0] + 6.0, y]], np.float32), (4, 1))
+    r = 0.25 * RES
+    roomy = certify_segments(m, a, b, r, buffer_size=4)
+    tight = certify_segments(m, a, b, r, buffer_size=2)
+    assert np.asarray(roomy.free).all() and not bool(roomy.overflow)
+    assert bool(tight.overflow) and np.asarray(tight.free).sum() == 2
+
+
+def test_off_map_and_nonfinite_points_are_not_free():
+    occ = np.zeros((10, 10), bool)
+    m = GridMap.from_occupancy(occ)
+    pts = jnp.array([[-1.0, 5.0], [5.0, 11.0], [jnp.nan, 5.0], [5.0, 5.0]])
+    assert np.asarray(points_free(m, pts, 0.1)).tolist() == [
+        False, False, False, True,
+    ]
+    seg = certify_segments(
+        m, jnp.array([[5.0, 5.0], [5.0, 5.0]]),
+        jnp.array([[5.0, 12.0], [jnp.inf, 5.0]]), 0.1,
+    )
+    assert not np.asarray(seg.free).any()
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    seed=st.integers(0, 10_000),
+    density=st.floats(0.0, 0.5),
+    radius=st.floats(0.0, 1.5),
+)
+def test_random_maps_property(seed, density, radius):
+    rng = np.random.default_rng(seed)
+    h, w = rng.integers(1, 16, size=2)
+    occ = rng.random((h, w)) < density
+    res = float(rng.choice([0.25, 1.0]))
+    m = GridMap.from_occupancy(occ, res)
+    oracle = ObstacleOracle(occ, res)
+    span = np.array([w, h]) * res
+    a = rng.uniform(-0.2 * span, 1.2 * span, size=(64, 2)).astype(np.float32)
+    b = rng.uniform(-0.2 * span, 1.2 * span, size=(64, 2)).astype(np.float32)
+    free = np.asarray(certify_segments(m, a, b, radius).free)
+    for i in np.nonzero(free)[0]:
+        assert oracle.segment_distance(a[i], b[i]) > radius

@@ -1,0 +1,114 @@
+"""Bellman relaxation against scipy's Dijkstra and path extraction."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from jaxprm import search
+
+
+def random_graph(rng, n=60, k=5, p_missing=0.3):
+    nbr = rng.integers(0, n, size=(n, k))
+    nbr[rng.random((n, k)) < p_missing] = n
+    nbr[nbr == np.arange(n)[:, None]] = n
+    weight = rng.uniform(0.1, 5.0, size=(n, k)).astype(np.float32)
+    weight[nbr == n] = np.inf
+    return nbr.astype(np.int32), weight
+
+
+def scipy_costs(nbr, weight, source):
+    n = nbr.shape[0]
+    rows, cols = np.nonzero(nbr < n)
+    u, v, w = rows, nbr[rows, cols], weight[rows, cols].astype(np.float64)
+    # Undirected; keep the lighter of parallel edges.
+    mat = np.full((n, n), np.inf)
+    np.minimum.at(mat, (u, v), w)
+    np.minimum.at(mat, (v, u), w)
+    finite = np.isfinite(mat)
+    graph = coo_matrix((mat[finite], np.nonzero(finite)), shape=(n, n))
+    return dijkstra(graph.tocsr(), directed=True, indices=source)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_costs_equal_dijkstra(seed):
+    rng = np.random.default_rng(seed)
+    nbr, weight = random_graph(rng)
+    res = jax.jit(search.relax, static_argnums=(2, 3))(
+        jnp.asarray(nbr), jnp.asarray(weight), 0, 1
+    )
+    ref = scipy_costs(nbr, weight, 0)
+    got = np.asarray(res.cost, np.float64)
+    assert np.array_equal(np.isfinite(got), np.isfinite(ref))
+    fin = np.isfinite(ref)
+    np.testing.assert_allclose(got[fin], ref[fin], rtol=1e-5)
+    assert bool(res.converged)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_path_cost_matches_and_chain_is_valid(seed):
+    rng = np.random.default_rng(seed + 10)
+    nbr, weight = random_graph(rng, p_missing=0.1)
+    res = search.relax(jnp.asarray(nbr), jnp.asarray(weight), 0, 1)
+    path = search.extract_path(res.parent, 0, 1, capacity=64)
+    count = int(path.count)
+    nodes = np.asarray(path.nodes)[:count]
+    assert nodes[0] == 0 and nodes[-1] == 1
+    ref = scipy_costs(nbr, weight, 0)
+    if not np.isfinite(ref[1]):
+        assert count == 0
+        return
+    # Sum the weights along the chain, each edge looked up in either table.
+    total = np.float32(0.0)
+    for u, v in zip(nodes[:-1], nodes[1:]):
+        w_uv = weight[u][nbr[u] == v]
+        w_vu = weight[v][nbr[v] == u]
+        total = np.float32(total + min(w_uv.min(initial=np.inf),
+                                       w_vu.min(initial=np.inf)))
+    np.testing.assert_allclose(total, ref[1], rtol=1e-5)
+    np.testing.assert_allclose(float(res.cost[1]), ref[1], rtol=1e-5)
+
+
+def test_admissible_pruning_keeps_goal_cost():
+    rng = np.random.default_rng(3)
+    n = 80
+    xy = rng.uniform(0, 10, size=(n, 2))
+    d = np.linalg.norm(xy[:, None] - xy[None], axis=-1)
+    np.fill_diagonal(d, np.inf)
+    nbr = np.argsort(d, axis=1)[:, :6].astype(np.int32)
+    weight = np.take_along_axis(d, nbr, 1).astype(np.float32)
+    h = np.linalg.norm(xy - xy[1], axis=1).astype(np.float32)
+    plain = search.relax(jnp.asarray(nbr), jnp.asarray(weight), 0, 1)
+    pruned = search.relax(
+        jnp.asarray(nbr), jnp.asarray(weight), 0, 1, jnp.asarray(h)
+    )
+    np.testing.assert_allclose(pruned.cost[1], plain.cost[1], rtol=1e-6)
+    # Weighted A*: at most eta times optimal.
+    weighted = search.relax(
+        jnp.asarray(nbr), jnp.asarray(weight), 0, 1, jnp.asarray(h), eta=2.0
+    )
+    assert float(weighted.cost[1]) <= 2.0 * float(plain.cost[1]) + 1e-4
+
+
+def test_unreachable_and_overflow():
+    # A chain 0-2-3-...-9-1 of 10 nodes and an isolated node.
+    n = 11
+    nbr = np.full((n, 1), n, np.int32)
+    chain = [0, 2, 3, 4, 5, 6, 7, 8, 9, 1]
+    for a, b in zip(chain[:-1], chain[1:]):
+        nbr[a, 0] = b
+    weight = np.where(nbr < n, 1.0, np.inf).astype(np.float32)
+    res = search.relax(jnp.asarray(nbr), jnp.asarray(weight), 0, 1)
+    assert float(res.cost[1]) == 9.0 and np.isinf(float(res.cost[10]))
+    full = search.extract_path(res.parent, 0, 1, capacity=10)
+    assert int(full.count) == 10 and not bool(full.overflow)
+    short = search.extract_path(res.parent, 0, 1, capacity=5)
+    assert int(short.count) == 0 and bool(short.overflow)
+    none = search.extract_path(res.parent, 0, 10, capacity=5)
+    assert int(none.count) == 0 and not bool(none.overflow)
+    capped = search.relax(
+        jnp.asarray(nbr), jnp.asarray(weight), 0, 1, max_sweeps=3
+    )
+    assert not bool(capped.converged) and int(capped.sweeps) == 3

@@ -1,0 +1,522 @@
+"""Tests of jaxprm.smoothing: Eq. 2 cost, gradients, smoothers."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import pytest
+from jax.test_util import check_grads
+from oracle import ObstacleOracle
+from scipy.interpolate import BSpline
+from scipy.special import logsumexp
+
+from jaxprm.maps import GridMap, pixel_to_world, sdf_at
+from jaxprm.metrics import path_length, path_metrics
+from jaxprm.smoothing import (
+    DEFAULT_SOFTNESS,
+    DEFAULT_TEMPERATURE,
+    DEFAULT_WEIGHTS,
+    SmoothingWeights,
+    SmoothResult,
+    _corner_table,
+    _field_from_table,
+    bspline_path,
+    inverse_clearance,
+    resample_path,
+    smooth_path,
+    trajectory_cost,
+)
+
+WEIGHTS = SmoothingWeights(length=1.0, safety=2.0, curvature=0.5)
+
+cost_jit = jax.jit(
+    trajectory_cost, static_argnames=("lipschitz",)
+)
+resample_jit = jax.jit(resample_path, static_argnums=2)
+bspline_jit = jax.jit(bspline_path, static_argnums=2)
+
+
+def detour_map():
+    """A 16 x 24 room (1 m cells) with a block in the middle."""
+    occ = np.zeros((16, 24), bool)
+    occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
+    occ[5:12, 9:15] = True
+    return GridMap.from_occupancy(occ, 1.0), occ
+
+
+def detour_path():
+    """A certified-style detour above the block, far from the straight."""
+    return np.array(
+        [[3.0, 8.0], [5.0, 13.5], [12.0, 14.0], [19.0, 13.5], [21.0, 8.0]],
+        np.float32,
+    )
+
+
+@functools.partial(jax.jit, static_argnames=("steps", "optimizer"))
+def smooth_jit(waypoints, grid_map, radius, steps=60, optimizer=None):
+    return smooth_path(
+        waypoints,
+        grid_map,
+        optimizer=optimizer,
+        steps=steps,
+        weights=WEIGHTS,
+        radius=radius,
+    )
+
+
+# ------------------------------------------------------------- the cost
+
+
+def np_cost(q, grid_map, weights, radius, temperature, softness, lipschitz):
+    """Eq. 2 as the module docstring states it, in numpy (float64)."""
+    q = np.asarray(q, np.float64)
+    seg = np.diff(q, axis=0)
+    lengths = np.hypot(seg[:, 0], seg[:, 1])
+    mid = 0.5 * (q[1:] + q[:-1])
+    d_v = np.asarray(sdf_at(grid_map, jnp.asarray(q)), np.float64) - radius
+    d_m = np.asarray(sdf_at(grid_map, jnp.asarray(mid)), np.float64) - radius
+    if lipschitz:
+        d = np.concatenate(
+            [
+                0.5 * (d_v[:-1] + d_m - 0.5 * lengths),
+                0.5 * (d_v[1:] + d_m - 0.5 * lengths),
+            ]
+        )
+    else:
+        d = np.concatenate([d_v, d_m])
+    d_eff = 0.5 * (d + np.sqrt(d * d + 4 * softness**2))
+    safety = temperature * logsumexp(1.0 / d_eff / temperature)
+    a, b = seg[:-1], seg[1:]
+    cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    theta = np.arctan2(cross, (a * b).sum(1))
+    local = 0.5 * (lengths[:-1] + lengths[1:])
+    bending = np.sum(theta**2 / local)
+    w1, w2, w3 = weights
+    return w1 * lengths.sum() + w2 * safety + w3 * bending
+
+
+@pytest.mark.parametrize("lipschitz", [True, False])
+@pytest.mark.parametrize("seed", range(3))
+def test_cost_matches_numpy(seed, lipschitz):
+    grid_map, _ = detour_map()
+    rng = np.random.default_rng(seed)
+    q = rng.uniform([1.0, 1.0], [23.0, 15.0], size=(9, 2)).astype(np.float32)
+    got = float(cost_jit(q, grid_map, WEIGHTS, radius=0.3, lipschitz=lipschitz))
+    want = np_cost(
+        q,
+        grid_map,
+        WEIGHTS,
+        0.3,
+        DEFAULT_TEMPERATURE,
+        DEFAULT_SOFTNESS,
+        lipschitz,
+    )
+    np.testing.assert_allclose(got, want, rtol=2e-5)
+
+
+def test_cost_terms_separately():
+    grid_map, _ = detour_map()
+    q = jnp.array([[3.0, 2.5], [8.0, 2.5], [8.0, 3.5]])
+    length_only = trajectory_cost(q, grid_map, SmoothingWeights(1.0, 0.0, 0.0))
+    assert float(length_only) == pytest.approx(6.0)
+    bend = trajectory_cost(q, grid_map, SmoothingWeights(0.0, 0.0, 1.0))
+    # One 90 degree turn over a local arc length of (5 + 1) / 2 m.
+    assert float(bend) == pytest.approx((np.pi / 2) ** 2 / 3.0, rel=1e-6)
+    # The smooth maximum bounds the true maximum of 1/d_eff from above, by
+    # at most T log(number of values).
+    safety = float(
+        trajectory_cost(
+            q, grid_map, SmoothingWeights(0.0, 1.0, 0.0), lipschitz=False
+        )
+    )
+    probe = jnp.concatenate([q, 0.5 * (q[1:] + q[:-1])])
+    phi = np.asarray(inverse_clearance(sdf_at(grid_map, probe), 0.25))
+    assert phi.max() <= safety <= phi.max() + 0.1 * np.log(5) + 1e-6
+
+
+def test_inverse_clearance_hinge():
+    s = 0.25
+    d = jnp.array([-50.0, -1.0, -1e-3, 0.0, 1e-3, 0.1, 1.0, 10.0, 1e3])
+    got = np.asarray(inverse_clearance(d, s), np.float64)
+    dd = np.asarray(d, np.float64)
+    want = 2.0 / (dd + np.sqrt(dd * dd + 4 * s * s))
+    np.testing.assert_allclose(got, want, rtol=1e-5)
+    assert np.all(np.isfinite(got))
+    # Decreasing in d: it keeps growing as a point goes deeper.
+    assert np.all(np.diff(got) < 0)
+    assert got[3] == pytest.approx(1.0 / s)
+    grads = jax.vmap(jax.grad(lambda x: inverse_clearance(x, s)))(d)
+    assert np.all(np.isfinite(grads)) and np.all(grads < 0)
+
+
+def test_cost_is_finite_at_degenerate_waypoints():
+    grid_map, _ = detour_map()
+    inside = [11.0, 8.0]  # in the block
+    off_map = [-5.0, 30.0]
+    cases = {
+        "coincident": [[3.0, 3.0], [5.0, 3.0], [5.0, 3.0], [5.0, 3.0], [7, 4]],
+        "all equal": [[4.0, 4.0]] * 5,
+        "reversal": [[3.0, 3.0], [5.0, 3.0], [3.0, 3.0], [5.0, 3.0], [6, 3]],
+        "inside": [[3.0, 3.0], inside, inside, [20.0, 3.0], [21.0, 3.0]],
+        "off map": [[3.0, 3.0], off_map, [20.0, 3.0], [20, 3.0], [21, 4]],
+    }
+    grad = jax.jit(jax.grad(trajectory_cost, argnums=(0, 2)))
+    for name, q in cases.items():
+        q = jnp.asarray(q, jnp.float32)
+        value = cost_jit(q, grid_map, DEFAULT_WEIGHTS)
+        g_q, g_w = grad(q, grid_map, DEFAULT_WEIGHTS)
+        assert np.isfinite(float(value)), name
+        assert np.all(np.isfinite(np.asarray(g_q))), name
+        assert all(np.isfinite(float(x)) for x in g_w), name
+    # Deeper inside costs more.
+    edge = jnp.array([[3.0, 3.0], [8.6, 8.0], [20.0, 3.0]])
+    deep = jnp.array([[3.0, 3.0], [11.5, 8.0], [20.0, 3.0]])
+    w = SmoothingWeights(0.0, 1.0, 0.0)
+    assert float(trajectory_cost(deep, grid_map, w)) > float(
+        trajectory_cost(edge, grid_map, w)
+    )
+
+
+def smooth_points(grid_map, rng, m):
+    """Waypoints whose probes avoid the kinks of the bilinear lookup.
+
+    sdf_at is piecewise bilinear with kinks on lines through cell centres;
+    finite differences need every probe (waypoints and midpoints) strictly
+    inside one interpolation cell.
+    """
+    h, w = grid_map.shape
+    while True:
+        pix = rng.uniform([1.5, 1.5], [w - 2.5, h - 2.5], size=(m, 2))
+        probe = np.concatenate([pix, 0.5 * (pix[1:] + pix[:-1])])
+        frac = probe - np.floor(probe)
+        if np.all((frac > 0.05) & (frac < 0.95)):
+            return np.asarray(
+                pixel_to_world(grid_map, jnp.asarray(pix, jnp.float64))
+            )
+
+
+@pytest.mark.parametrize("lipschitz", [True, False])
+def test_gradients_match_finite_differences_float64(lipschitz):
+    with jax.enable_x64(True):
+        grid_map, occ = detour_map()
+        grid_map = dataclasses.replace(
+            grid_map, sdf=jnp.asarray(grid_map.sdf, jnp.float64)
+        )
+        q = jnp.asarray(smooth_points(grid_map, np.random.default_rng(1), 7))
+        weights = SmoothingWeights(
+            *(jnp.asarray(x, jnp.float64) for x in (1.0, 2.0, 0.5))
+        )
+        assert q.dtype == jnp.float64
+        value = trajectory_cost(q, grid_map, weights, lipschitz=lipschitz)
+        assert value.dtype == jnp.float64
+        g = jax.grad(trajectory_cost)(q, grid_map, weights)
+        assert g.dtype == jnp.float64
+
+        def of_q(x):
+            return trajectory_cost(
+                x, grid_map, weights, radius=0.2, lipschitz=lipschitz
+            )
+
+        def of_w(w1, w2, w3):
+            return trajectory_cost(
+                q, grid_map, SmoothingWeights(w1, w2, w3), lipschitz=lipschitz
+            )
+
+        def of_sdf(sdf):
+            m = dataclasses.replace(grid_map, sdf=sdf)
+            return trajectory_cost(q, m, weights, lipschitz=lipschitz)
+
+        kw = dict(order=1, modes=("fwd", "rev"), eps=1e-6, atol=1e-6)
+        check_grads(of_q, (q,), rtol=1e-5, **kw)
+        check_grads(of_w, tuple(weights), rtol=1e-6, **kw)
+        check_grads(of_sdf, (grid_map.sdf,), rtol=1e-5, **kw)
+        # The gradient wrt the field is nonzero only at cells the probes
+        # read (4 corners of each of the 2M - 1 probes).
+        g_sdf = jax.grad(of_sdf)(grid_map.sdf)
+        assert g_sdf.dtype == jnp.float64
+        assert 0 < int(jnp.sum(g_sdf != 0)) <= 4 * 13
+        del occ
+
+
+def test_grad_wrt_waypoints_direction():
+    # Straightening a kinked path lowers the cost: gradient descent works.
+    grid_map, _ = detour_map()
+    q = jnp.array([[3.0, 3.0], [6.0, 4.0], [9.0, 3.0]])
+    g = jax.grad(trajectory_cost)(q, grid_map, DEFAULT_WEIGHTS)
+    assert float(g[1, 1]) > 0  # moving the kink down reduces the cost
+
+
+def test_corner_table_matches_sdf_at():
+    rng = np.random.default_rng(3)
+    occ = rng.random((13, 17)) < 0.25
+    grid_map = GridMap.from_occupancy(occ, 0.5, (1.0, -2.0))
+    xy = rng.uniform([-3.0, -6.0], [14.0, 10.0], size=(500, 2))
+    xy = jnp.asarray(xy, jnp.float32)
+    table = _corner_table(grid_map, jnp.float32)
+    got = jax.jit(_field_from_table)(grid_map, table, xy)
+    want = jax.jit(sdf_at)(grid_map, xy)
+    np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-6)
+
+
+# ------------------------------------------------------------ smoothing
+
+
+def test_smooth_path_detour_gets_shorter_and_stays_free():
+    grid_map, occ = detour_map()
+    oracle = ObstacleOracle(occ, 1.0)
+    radius = 0.4
+    pts = detour_path()
+    assert oracle.path_distance(pts) > radius
+    q = resample_jit(pts, len(pts), 24)
+    out = smooth_jit(q, grid_map, radius, steps=150)
+    assert isinstance(out, SmoothResult)
+    after = np.asarray(out.waypoints)
+    assert oracle.path_distance(after) > radius
+    before_len = float(path_length(q, 24))
+    after_len = float(path_length(out.waypoints, 24))
+    assert after_len < before_len - 1.0
+    assert float(out.cost_after) < float(out.cost_before)
+    # Curvature goes down too.
+    m_before = path_metrics(grid_map, q, 24)
+    m_after = path_metrics(grid_map, out.waypoints, 24)
+    assert float(m_after.max_curvature) < float(m_before.max_curvature)
+
+
+OPTIMIZERS = {
+    "adam": optax.adam(0.05),
+    "sgd_schedule": optax.sgd(
+        optax.exponential_decay(0.02, transition_steps=10, decay_rate=0.9)
+    ),
+    "chain": optax.chain(optax.clip_by_global_norm(2.0), optax.adam(0.05)),
+    "adamw": optax.adamw(0.05, weight_decay=0.5),
+    "lbfgs": optax.lbfgs(),
+}
+
+
+@pytest.mark.parametrize("name", sorted(OPTIMIZERS))
+def test_smooth_path_with_optimizers(name):
+    grid_map, _ = detour_map()
+    pts = detour_path()
+    q = resample_jit(pts, len(pts), 16)
+    out = smooth_jit(q, grid_map, 0.3, steps=40, optimizer=OPTIMIZERS[name])
+    # Never increases the cost; actually lowers it.
+    assert float(out.cost_after) <= float(out.cost_before)
+    assert float(out.cost_after) < float(out.cost_before) - 0.1
+    # The reported cost is the cost of the returned waypoints.
+    direct = cost_jit(out.waypoints, grid_map, WEIGHTS, radius=0.3)
+    np.testing.assert_allclose(out.cost_after, direct, rtol=1e-5)
+    # The history starts at the input and the result is its best or better.
+    assert out.cost_history.shape == (40,)
+    np.testing.assert_allclose(out.cost_history[0], out.cost_before)
+    assert float(out.cost_after) <= float(jnp.min(out.cost_history))
+    # Endpoints bit-exact.
+    np.testing.assert_array_equal(np.asarray(out.waypoints[0]), q[0])
+    np.testing.assert_array_equal(np.asarray(out.waypoints[-1]), q[-1])
+    assert np.all(np.isfinite(np.asarray(out.waypoints)))
+
+
+def test_smooth_path_never_increases_cost():
+    # A far too large step makes adam overshoot; the best iterate is kept.
+    grid_map, _ = detour_map()
+    rng = np.random.default_rng(4)
+    for _ in range(3):
+        q = rng.uniform([2.0, 2.0], [22.0, 14.0], size=(10, 2))
+        q = jnp.asarray(q, jnp.float32)
+        out = smooth_jit(q, grid_map, 0.3, steps=20, optimizer=optax.sgd(50.0))
+        assert float(out.cost_after) <= float(out.cost_before)
+        np.testing.assert_array_equal(np.asarray(out.waypoints[0]), q[0])
+        np.testing.assert_array_equal(np.asarray(out.waypoints[-1]), q[-1])
+    # With zero steps the input comes back unchanged.
+    out = smooth_jit(q, grid_map, 0.3, steps=0)
+    np.testing.assert_array_equal(np.asarray(out.waypoints), np.asarray(q))
+    assert out.cost_history.shape == (0,)
+
+
+def test_smooth_path_skips_non_finite_steps():
+    # A NaN learning rate makes every update non-finite at the first step of
+    # the inner optimizer; apply_if_finite only guards the gradient, and the
+    # best-iterate rule keeps the finite input.
+    grid_map, _ = detour_map()
+    q = resample_jit(detour_path(), 5, 12)
+    out = smooth_jit(q, grid_map, 0.3, steps=5, optimizer=optax.sgd(jnp.nan))
+    np.testing.assert_array_equal(np.asarray(out.waypoints), np.asarray(q))
+    assert float(out.cost_after) == float(out.cost_before)
+
+
+def test_smooth_path_default_optimizer_and_weights():
+    grid_map, _ = detour_map()
+    q = resample_jit(detour_path(), 5, 16)
+    out = jax.jit(functools.partial(smooth_path, steps=30))(q, grid_map)
+    assert float(out.cost_after) < float(out.cost_before)
+
+
+def test_smooth_path_jit_matches_eager():
+    grid_map, _ = detour_map()
+    q = resample_jit(detour_path(), 5, 12)
+    eager = smooth_path(q, grid_map, steps=15, weights=WEIGHTS, radius=0.3)
+    jitted = smooth_jit(q, grid_map, 0.3, steps=15)
+    for a, b in zip(eager, jitted, strict=True):
+        np.testing.assert_allclose(
+            np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-5
+        )
+
+
+def test_smooth_path_vmap_matches_loop():
+    grid_map, _ = detour_map()
+    base = resample_jit(detour_path(), 5, 12)
+    shifts = jnp.array([0.0, 0.3, -0.4])
+    batch = jnp.stack([base.at[1:-1, 1].add(s) for s in shifts])
+    radii = jnp.array([0.2, 0.3, 0.4])
+    run = jax.jit(
+        jax.vmap(
+            lambda q, r: smooth_path(
+                q, grid_map, steps=20, weights=WEIGHTS, radius=r
+            )
+        )
+    )
+    batched = run(batch, radii)
+    for i in range(len(shifts)):
+        one = smooth_jit(batch[i], grid_map, radii[i], steps=20)
+        for a, b in zip(batched, one, strict=True):
+            np.testing.assert_allclose(
+                np.asarray(a)[i], np.asarray(b), rtol=1e-5, atol=1e-5
+            )
+
+
+def test_smooth_path_rejects_bad_shapes():
+    grid_map, _ = detour_map()
+    with pytest.raises(ValueError, match="M >= 2"):
+        smooth_path(jnp.zeros((1, 2)), grid_map)
+    with pytest.raises(ValueError, match=r"\[M, 2\]"):
+        smooth_path(jnp.zeros((4, 3)), grid_map)
+    with pytest.raises(ValueError, match="steps"):
+        smooth_path(jnp.zeros((4, 2)), grid_map, steps=-1)
+
+
+# ----------------------------------------------------------- resampling
+
+
+def np_resample(points, count, m):
+    p = np.asarray(points[:count], np.float64)
+    lengths = np.hypot(*np.diff(p, axis=0).T)
+    cum = np.concatenate([[0.0], np.cumsum(lengths)])
+    s = np.linspace(0.0, cum[-1], m)
+    return np.stack([np.interp(s, cum, p[:, 0]), np.interp(s, cum, p[:, 1])], 1)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_resample_matches_numpy(seed):
+    rng = np.random.default_rng(seed)
+    count = int(rng.integers(2, 9))
+    pts = np.full((10, 2), np.nan, np.float32)
+    pts[:count] = rng.uniform(0, 10, size=(count, 2))
+    if count > 3:
+        pts[2] = pts[1]  # a zero-length segment
+    m = 17
+    got = np.asarray(resample_jit(pts, count, m))
+    np.testing.assert_allclose(got, np_resample(pts, count, m), atol=1e-4)
+    np.testing.assert_array_equal(got[0], pts[0])
+    np.testing.assert_array_equal(got[-1], pts[count - 1])
+    # Evenly spaced by arc length: on a straight path, equal chords.
+    total = float(path_length(jnp.asarray(pts), count))
+    assert float(path_length(jnp.asarray(got), m)) <= total + 1e-4
+
+
+def test_resample_straight_spacing_and_edge_cases():
+    pts = jnp.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [4.0, 0.0]])
+    got = np.asarray(resample_path(pts, 4, 9))
+    np.testing.assert_allclose(np.diff(got[:, 0]), 0.5, atol=1e-6)
+    one = np.asarray(resample_path(jnp.array([[2.0, 3.0], [np.nan] * 2]), 1, 4))
+    np.testing.assert_array_equal(one, np.tile([2.0, 3.0], (4, 1)))
+    same = np.asarray(resample_path(jnp.ones((3, 2)), 3, 5))
+    np.testing.assert_array_equal(same, np.ones((5, 2)))
+    with pytest.raises(ValueError, match="num_waypoints"):
+        resample_path(pts, 4, 1)
+
+
+def test_resample_jit_and_vmap():
+    rng = np.random.default_rng(9)
+    counts = np.array([1, 3, 6], np.int32)
+    paths = rng.uniform(0, 5, size=(3, 6, 2)).astype(np.float32)
+    batched = jax.vmap(resample_path, (0, 0, None))(paths, counts, 8)
+    for i, c in enumerate(counts):
+        eager = resample_path(jnp.asarray(paths[i]), int(c), 8)
+        np.testing.assert_allclose(batched[i], eager, atol=1e-6)
+        np.testing.assert_allclose(resample_jit(paths[i], c, 8), eager, atol=1e-6)
+
+
+# ------------------------------------------------------------- B-spline
+
+
+def scipy_bspline(ctrl, m):
+    n = len(ctrl)
+    k = min(3, n - 1)
+    inner = np.arange(1, n - k) / (n - k)
+    knots = np.concatenate([np.zeros(k + 1), inner, np.ones(k + 1)])
+    return BSpline(knots, np.asarray(ctrl, np.float64), k)(np.linspace(0, 1, m))
+
+
+@pytest.mark.parametrize("count", [3, 4, 5, 8, 12])
+def test_bspline_matches_scipy(count):
+    rng = np.random.default_rng(count)
+    pts = np.full((12, 2), np.nan, np.float32)
+    pts[:count] = rng.uniform(0, 20, size=(count, 2))
+    m = 31
+    got = np.asarray(bspline_jit(pts, count, m))
+    np.testing.assert_allclose(got, scipy_bspline(pts[:count], m), atol=1e-4)
+    np.testing.assert_array_equal(got[0], pts[0])
+    np.testing.assert_array_equal(got[-1], pts[count - 1])
+
+
+@pytest.mark.parametrize("count", [4, 6, 10])
+def test_bspline_convex_hull_property(count):
+    rng = np.random.default_rng(50 + count)
+    ctrl = rng.uniform(0, 10, size=(count, 2)).astype(np.float32)
+    m = 64
+    got = np.asarray(bspline_path(jnp.asarray(ctrl), count, m))
+    u = np.linspace(0.0, 1.0, m)
+    span = np.clip(np.floor(u * (count - 3)).astype(int) + 3, 3, count - 1)
+    for k in range(m):
+        local = ctrl[span[k] - 3 : span[k] + 1]
+        assert np.all(got[k] >= local.min(0) - 1e-5)
+        assert np.all(got[k] <= local.max(0) + 1e-5)
+
+
+def test_bspline_short_paths_are_straight():
+    pts = jnp.array([[1.0, 1.0], [5.0, 4.0], [np.nan, np.nan]])
+    got = np.asarray(bspline_path(pts, 2, 6))
+    np.testing.assert_allclose(got, np.asarray(resample_path(pts, 2, 6)))
+    np.testing.assert_array_equal(got[-1], [5.0, 4.0])
+    one = np.asarray(bspline_path(pts, 1, 4))
+    np.testing.assert_array_equal(one, np.tile([1.0, 1.0], (4, 1)))
+
+
+def test_bspline_jit_and_vmap():
+    rng = np.random.default_rng(11)
+    counts = np.array([2, 3, 5, 7], np.int32)
+    paths = rng.uniform(0, 5, size=(4, 7, 2)).astype(np.float32)
+    batched = jax.vmap(bspline_path, (0, 0, None))(paths, counts, 9)
+    for i, c in enumerate(counts):
+        eager = bspline_path(jnp.asarray(paths[i]), int(c), 9)
+        np.testing.assert_allclose(batched[i], eager, atol=1e-6)
+        np.testing.assert_allclose(bspline_jit(paths[i], c, 9), eager, atol=1e-6)
+
+
+def test_cost_jit_and_vmap():
+    grid_map, _ = detour_map()
+    rng = np.random.default_rng(12)
+    qs = jnp.asarray(rng.uniform(2, 14, size=(3, 6, 2)), jnp.float32)
+    batched = jax.vmap(trajectory_cost, (0, None, None))(
+        qs, grid_map, DEFAULT_WEIGHTS
+    )
+    for i in range(3):
+        eager = trajectory_cost(qs[i], grid_map, DEFAULT_WEIGHTS)
+        np.testing.assert_allclose(batched[i], eager, rtol=1e-6)
+        np.testing.assert_allclose(
+            cost_jit(qs[i], grid_map, DEFAULT_WEIGHTS), eager, rtol=1e-6
+        )
