@@ -214,6 +214,12 @@ def check_config(config: PlannerConfig) -> None:
             f"n_candidates={config.n_candidates!r} must be an int >= "
             f"k_max={config.k_max}"
         )
+    if 9 * config.cell_capacity < config.candidates:
+        raise ValueError(
+            f"cell_capacity={config.cell_capacity} reads 9 * "
+            f"{config.cell_capacity} members, fewer than the "
+            f"{config.candidates} candidates per node"
+        )
     if config.grid_table is not None and (
         not _is_int(config.grid_table) or config.grid_table < 3
     ):
@@ -487,7 +493,9 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
 
     g = found.cost
     c_star = jnp.where(reached, cost, jnp.inf)
-    expanded = jnp.sum(valid & (g + h_search < c_star), dtype=jnp.int32)
+    expanded = jnp.sum(
+        valid & (g + eta * h_search < c_star), dtype=jnp.int32
+    )
     expanded = expanded + reached.astype(jnp.int32)  # the goal itself
     n_valid = jnp.sum(valid, dtype=jnp.int32)
 
@@ -498,7 +506,7 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
 
     bits = flag(bits, ~start_ok, Status.INVALID_START)
     bits = flag(bits, ~goal_ok, Status.INVALID_GOAL)
-    bits = flag(bits, start_ok & goal_ok & ~has_path, Status.NO_PATH)
+    bits = flag(bits, start_ok & goal_ok & ~reached, Status.NO_PATH)
     bits = flag(bits, knn_inexact > 0, Status.KNN_OVERFLOW)
     bits = flag(bits, ~found.converged, Status.NOT_CONVERGED)
     bits = flag(bits, has_path & ~finite, Status.NONFINITE)

@@ -220,3 +220,50 @@ def render_map_png(grid_map: GridMap, path, title: str | None = None):
         fig.suptitle(title)
     fig.savefig(os.fspath(path), dpi=110)
     return path
+
+
+def render_plan_png(
+    grid_map: GridMap, result, start, goal, path, title: str | None = None
+):
+    """Writes a plan: map, roadmap edges (faint), raw and final path.
+
+    Args:
+      grid_map: the single map that was planned on.
+      result: an unbatched `PlanResult` (with its roadmap when the planner
+        kept it).
+      start: (x, y) world metres.
+      goal: (x, y) world metres.
+      path: output file.
+      title: optional figure title.
+
+    Returns:
+      The path written, as given.
+    """
+    _single(grid_map)
+    h, w = grid_map.shape
+    fig = Figure(figsize=(11.0, max(3.0, 11.0 * h / max(w, 1))))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    plot_map(ax, grid_map)
+    rm = getattr(result, "roadmap", None)
+    if rm is not None:
+        plot_roadmap(
+            ax,
+            np.asarray(rm.nodes),
+            np.asarray(rm.nbr),
+            np.isfinite(np.asarray(rm.weight)),
+            np.asarray(rm.node_valid),
+        )
+    raw = result.raw_waypoints()
+    final = result.waypoints()
+    if len(raw):
+        plot_path(ax, raw, color="tab:orange", linewidth=1.2, label="roadmap path")
+    if len(final):
+        plot_path(ax, final, color="tab:blue", linewidth=2.0, label="final path")
+    plot_start_goal(ax, start, goal)
+    if len(raw) or len(final):
+        ax.legend(loc="upper right", fontsize=8)
+    if title:
+        ax.set_title(title)
+    fig.savefig(os.fspath(path), dpi=110, bbox_inches="tight")
+    return path

@@ -12,9 +12,12 @@ eta > 1 it is at most eta times optimal (weighted A*). The canonical loop::
     while something changed and sweeps < max_sweeps:
         g = min(g, relax_all_edges(g))
 
-Parents are recovered after convergence: the parent of v is a neighbour u
-with g[u] < g[v] and g[u] + w(u, v) == g[v] in float32 (the same sum the
-sweep computed), the smallest such index, so parent chains never cycle.
+A node's parent is updated whenever its cost improves, to the neighbour that
+gave the improvement (the smallest index on ties); with positive weights the
+parent pointers never form a cycle. Pruning by an inadmissible heuristic can
+leave a node's cost above the sum along its parent chain (an upstream node
+improved later and the update was pruned); the planner therefore measures
+the extracted path itself.
 The search is discrete; no gradient flows through it.
 """
 
@@ -43,11 +46,14 @@ class Path(NamedTuple):
     overflow: jax.Array  # [] bool, the path did not fit the capacity
 
 
-def _relax_once(g, nbr, weight, heuristic, eta, target):
+def _relax_once(g, parent, nbr, weight, heuristic, eta, target):
     """One Jacobi sweep over every edge in both directions.
 
-    With `heuristic` None nothing is pruned.
+    Returns the new costs and parents; a node's parent changes only when its
+    cost improves, to the smallest-index neighbour giving the new cost. With
+    `heuristic` None nothing is pruned.
     """
+    n = g.shape[0]
     if heuristic is None:
         bound = jnp.float32(jnp.inf)
         heuristic = jnp.zeros_like(g)
@@ -57,12 +63,33 @@ def _relax_once(g, nbr, weight, heuristic, eta, target):
     # v -> u: gather the neighbour's cost.
     pull = g_pad[nbr] + weight  # [N, K]
     pull = jnp.where(pull + eta * heuristic[:, None] < bound, pull, jnp.inf)
-    best = jnp.minimum(g, jnp.min(pull, axis=1))
+    pull_best = jnp.min(pull, axis=1)
+    pull_from = jnp.min(
+        jnp.where(pull == pull_best[:, None], nbr, n), axis=1
+    ).astype(jnp.int32)
+    improved = pull_best < g
+    best = jnp.where(improved, pull_best, g)
+    parent = jnp.where(improved, pull_from, parent)
     # u -> v: push this node's cost to the neighbour.
     push = g[:, None] + weight
     h_pad = jnp.concatenate([heuristic, jnp.zeros((1,), heuristic.dtype)])
     push = jnp.where(push + eta * h_pad[nbr] < bound, push, jnp.inf)
-    return best.at[nbr.reshape(-1)].min(push.reshape(-1), mode="drop")
+    flat_nbr, flat_push = nbr.reshape(-1), push.reshape(-1)
+    pushed = best.at[flat_nbr].min(flat_push, mode="drop")
+    pushed_pad = jnp.concatenate([pushed, jnp.full((1,), jnp.inf, g.dtype)])
+    winner = (flat_push == pushed_pad[flat_nbr]) & (flat_nbr < n)
+    sources = jnp.repeat(jnp.arange(n, dtype=jnp.int32), nbr.shape[1])
+    push_from = (
+        jnp.full((n,), n, jnp.int32)
+        .at[flat_nbr]
+        .min(jnp.where(winner, sources, n), mode="drop")
+    )
+    by_push = pushed < best
+    parent = jnp.where(by_push, jnp.minimum(push_from, n), parent)
+    # On an exact tie between pull and push keep the smaller index.
+    tie = (pushed == best) & improved & (push_from < parent)
+    parent = jnp.where(tie, push_from, parent)
+    return pushed, parent
 
 
 def relax(
@@ -95,53 +122,26 @@ def relax(
         max_sweeps = max(n - 1, 1)
     weight = jnp.where(nbr < n, weight, jnp.inf)
     g0 = jnp.full((n,), jnp.inf, jnp.float32).at[source].set(0.0)
+    parent0 = jnp.full((n,), n, jnp.int32)
     eta = jnp.asarray(eta, jnp.float32)
 
     def cond(state):
-        _, changed, sweeps = state
+        _, _, changed, sweeps = state
         return changed & (sweeps < max_sweeps)
 
     def body(state):
-        g, _, sweeps = state
-        g_new = _relax_once(g, nbr, weight, heuristic, eta, target)
-        return g_new, jnp.any(g_new < g), sweeps + 1
+        g, parent, _, sweeps = state
+        g_new, parent = _relax_once(
+            g, parent, nbr, weight, heuristic, eta, target
+        )
+        return g_new, parent, jnp.any(g_new < g), sweeps + 1
 
-    g, changed, sweeps = jax.lax.while_loop(
-        cond, body, (g0, jnp.array(True), jnp.int32(0))
+    g, parent, changed, sweeps = jax.lax.while_loop(
+        cond, body, (g0, parent0, jnp.array(True), jnp.int32(0))
     )
-    parent = parents(g, nbr, weight)
     return SearchResult(
         cost=g, parent=parent, sweeps=sweeps, converged=~changed
     )
-
-
-def parents(g: jax.Array, nbr: jax.Array, weight: jax.Array) -> jax.Array:
-    """Smallest-index neighbour u with g[u] < g[v] and g[u] + w == g[v].
-
-    Args:
-      g: [N] converged costs.
-      nbr: [N, K] neighbour table (sentinel N).
-      weight: [N, K] weights (inf where absent).
-
-    Returns:
-      [N] int32 parents, N where a node has none (the source, unreached).
-    """
-    n = nbr.shape[0]
-    g_pad = jnp.concatenate([g, jnp.full((1,), jnp.inf, g.dtype)])
-    g_nbr = g_pad[nbr]
-    finite = jnp.isfinite(g)
-    pull_ok = (g_nbr + weight == g[:, None]) & (g_nbr < g[:, None])
-    pull_ok &= finite[:, None]
-    from_pull = jnp.min(jnp.where(pull_ok, nbr, n), axis=1)
-    push_ok = (g[:, None] + weight == g_nbr) & (g[:, None] < g_nbr)
-    push_ok &= finite[:, None] & (nbr < n)
-    sources = jnp.broadcast_to(jnp.arange(n, dtype=jnp.int32)[:, None], nbr.shape)
-    from_push = (
-        jnp.full((n,), n, jnp.int32)
-        .at[nbr.reshape(-1)]
-        .min(jnp.where(push_ok, sources, n).reshape(-1), mode="drop")
-    )
-    return jnp.minimum(from_pull, from_push).astype(jnp.int32)
 
 
 def extract_path(

@@ -10,10 +10,20 @@ polyline of M waypoints q_0..q_{M-1} (world metres):
 
 * length: sum_i |q_{i+1} - q_i|, with a norm whose gradient is finite (0) at
   coincident waypoints;
-* safety: d is the distance field (bilinear lookup of `GridMap.sdf`, metres)
-  minus the robot `radius`, taken at the M waypoints and the M - 1 segment
-  midpoints. 1/d has a pole at d = 0 and the wrong sign below, so d is
-  replaced by the smooth hinge
+* safety: the distance field (bilinear lookup of `GridMap.sdf`, metres)
+  minus the robot `radius` is read at the M waypoints and the M - 1
+  segment midpoints (probes h_i = |q_{i+1} - q_i| / 2 apart along the
+  path). A maximum over those points alone misses an obstacle corner that
+  pokes between two probes, and with M = 128 on a path of several hundred
+  metres the probes are metres apart. So by default (`lipschitz=True`)
+  each half-segment between probes a and b gets the lower bound that the
+  distance's 1-Lipschitz property gives for every point between them,
+
+      d = (d_a + d_b - h) / 2,
+
+  2(M - 1) values that stand for the whole polyline (the probe values
+  themselves with `lipschitz=False`). 1/d has a pole at d = 0 and the
+  wrong sign below, so d is replaced by the smooth hinge
 
       d_eff = (d + sqrt(d^2 + 4 s^2)) / 2      (s = `softness`, metres)
 
@@ -21,13 +31,17 @@ polyline of M waypoints q_0..q_{M-1} (world metres):
   d_eff = s at d = 0, d_eff ~ s^2 / |d| for d << -s. Hence 1 / d_eff ~ 1 / d
   away from obstacles, 1 / s at the radius, and it keeps growing (linearly,
   with slope 1 / s^2) as a point goes deeper; the value and its gradient
-  are finite everywhere and smooth. The maximum over the points is the
-  log-sum-exp smooth maximum with temperature T (1/m):
+  are finite everywhere and smooth. The maximum is the log-sum-exp smooth
+  maximum with temperature T (1/m):
 
-      smax = T * log sum_j exp(phi_j / T),   phi_j = 1 / d_eff(q_j),
+      smax = T * log sum_j exp(phi_j / T),   phi_j = 1 / d_eff_j,
 
-  an upper bound of the true maximum by at most T * log(2M - 1), whose
-  gradient is a softmax-weighted mix of the closest points' gradients;
+  an upper bound of the true maximum by at most T * log(n) for n values,
+  whose gradient is a softmax-weighted mix of the worst values' gradients.
+  The field measures distances between cell centres, so near an obstacle
+  it reads up to about 0.7 cell more than the true distance; pass a
+  `radius` with that margin where the clearance matters, and certify the
+  result (`collision.certify_segments`) in any case;
 * smoothness: the integral of kappa^2 over arc length, discretised at the
   interior vertices as sum_i (theta_i / l_i)^2 * l_i = sum_i theta_i^2 / l_i,
   with theta_i the signed turning angle at q_i (atan2 of the cross and dot
@@ -85,15 +99,23 @@ class SmoothingWeights(NamedTuple):
     curvature: Any  # [] w3, float, m^2 / rad^2
 
 
-# Chosen on a warehouse-like map with 1 m cells (experiments/
-# bench_smoothing.py): with w1 = 1 a corner hugged by a shortcut path feels
-# a pull of about 2 sin(theta / 2) toward the obstacle and the safety term
-# pushes back with about w2 / d_eff^2 spread over the closest points, so
-# w2 = 4 m^2 balances a few tight corners at a clearance of the order of
-# 1 m; w3 = 2 m^2 / rad^2 makes a 90 degree corner cut into 128 waypoints
-# (spacing of several metres) worth a few metres of length, enough to round
-# corners without pulling the path off its homotopy class.
-DEFAULT_WEIGHTS = SmoothingWeights(length=1.0, safety=4.0, curvature=2.0)
+# Chosen on maps/warehouse.yaml (897 x 550, 1 m cells) with 64 certified
+# shortcut PRM paths of about 520 m resampled to 128 waypoints and 200 adam
+# steps of 0.05 m (experiments/bench_smoothing.py). w1 = 1 puts the cost in
+# metres of path. At a corner hugging an obstacle the length term pulls
+# with about 2 sin(theta / 2) <= 2 per corner; the safety term pushes back
+# with w2 / d_eff^2, shared by the few corners that tie for the maximum,
+# so w2 = 16 m^2 settles the clearance bound d at roughly 1.5-2 m, i.e. a
+# true clearance of about 1 m with probes 2 m apart. w3 = 4 m^2 / rad^2
+# makes a 90 degree turn taken at one waypoint (4 m spacing) cost about
+# 2.5 m, so the optimiser spreads turns over several waypoints. Measured
+# there with radius 0: length -2.9 % (519.7 -> 504.7 m), smoothness
+# 0.63 -> 0.50 deg/m, max curvature 0.31 -> 0.13 1/m (paper bound 0.3 met
+# by 61 of 64 paths, was 36), min clearance 1.01 -> 1.40 m on average and
+# >= 0.5 m on all 64 paths (5 of the resampled inputs touched obstacles).
+# With w2 = 8, 14 paths end below 0.5 m; w2 = 24 adds 0.18 m of mean
+# clearance for 1 m of length.
+DEFAULT_WEIGHTS = SmoothingWeights(length=1.0, safety=16.0, curvature=4.0)
 
 
 class SmoothResult(NamedTuple):
@@ -219,6 +241,9 @@ def trajectory_cost(
       radius: [] robot radius in metres, subtracted from the distance field.
       temperature: [] T > 0 of the smooth maximum, 1/m.
       softness: [] s > 0 of the clearance hinge, metres.
+      lipschitz: static; True (default) bounds the distance over each
+        half-segment from the probes at its ends, False uses the values at
+        the waypoints and midpoints themselves.
 
     Returns:
       [] cost in metres (dtype of the waypoints, at least float32):
@@ -296,11 +321,12 @@ def smooth_path(
     Calls `optimizer.init` once and runs `optimizer.update` plus
     `optax.apply_updates` for `steps` iterations inside `lax.scan`. The
     optimizer is wrapped in `optax.apply_if_finite`, so a step with a
-    non-finite gradient is skipped. Both endpoints stay bit-exact: the
+    non-finite gradient is skipped (and an update that would make the
+    waypoints non-finite is dropped). Both endpoints stay bit-exact: the
     objective re-inserts them (so their gradient is exactly 0) and they are
     re-inserted after each update (weight decay and the like cannot move
     them). The best iterate seen, the input included, is returned, so
-    `cost_after <= cost_before` always.
+    `cost_after <= cost_before` whenever the input's cost is finite.
 
     Every `optax.GradientTransformation` works (adam, sgd with a schedule,
     chains). Optimizers that need the value, the gradient or the objective
@@ -318,6 +344,7 @@ def smooth_path(
       radius: [] robot radius in metres (traced).
       temperature: [] see `trajectory_cost` (traced).
       softness: [] see `trajectory_cost` (traced).
+      lipschitz: static, see `trajectory_cost`.
 
     Returns:
       A `SmoothResult`. `cost_history[k]` is the cost of iterate k (k = 0
@@ -363,32 +390,33 @@ def smooth_path(
         )
 
     value_and_grad = jax.value_and_grad(objective)
-    cost_before = objective(waypoints)
 
-    def step(carry, _):
+    # steps + 1 evaluations: iterate k is scored at step k, and the last
+    # one (the final iterate) is scored without an update. The objective
+    # thus appears once in the compiled loop and nowhere outside it.
+    def step(carry, k):
         q, opt_state, best_q, best_cost = carry
         value, grad = value_and_grad(q)
-        better = value < best_cost  # False for NaN
+        better = (k == 0) | (value < best_cost)  # NaN never wins later
         best_q = jnp.where(better, q, best_q)
         best_cost = jnp.where(better, value, best_cost)
         updates, opt_state = tx.update(
             grad, opt_state, q, value=value, grad=grad, value_fn=objective
         )
-        q = pin(optax.apply_updates(q, updates))
+        new_q = pin(optax.apply_updates(q, updates))
+        keep = (k < steps) & jnp.all(jnp.isfinite(new_q))
+        q = jnp.where(keep, new_q, q)
         return (q, opt_state, best_q, best_cost), value
 
-    carry = (waypoints, tx.init(waypoints), waypoints, cost_before)
-    (q, _, best_q, best_cost), history = jax.lax.scan(
-        step, carry, None, length=steps
+    inf = jnp.asarray(jnp.inf, dtype)
+    carry = (waypoints, tx.init(waypoints), waypoints, inf)
+    (_, _, best_q, best_cost), values = jax.lax.scan(
+        step, carry, jnp.arange(steps + 1)
     )
-    final_cost = objective(q)
-    better = final_cost < best_cost
-    best_q = jnp.where(better, q, best_q)
-    best_cost = jnp.where(better, final_cost, best_cost)
     return SmoothResult(
         waypoints=pin(best_q),
-        cost_history=history,
-        cost_before=cost_before,
+        cost_history=values[:steps],
+        cost_before=values[0],
         cost_after=best_cost,
     )
 

@@ -15,7 +15,7 @@ def room_map(h=40, w=60, res=0.5, origin=(0.0, 0.0), wall_col=None):
     occ = np.zeros((h, w), bool)
     occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
     if wall_col is not None:
-        occ[: h * 2 // 3, wall_col] = True
+        occ[: h // 2, wall_col] = True
     return GridMap.from_occupancy(occ, res, origin), occ
 
 

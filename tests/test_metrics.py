@@ -203,16 +203,19 @@ def test_path_metrics_constraints():
     grid_map, _ = block_map()
     # Far from obstacles, gentle: both constraints hold.
     gentle = pad([[5.0, 0.0], [9.0, -0.2], [12.0, 0.0]])
-    m = metrics_jit(grid_map, gentle, 3)
+    bounds = dict(min_clearance_m=0.5, max_curvature_per_m=0.3)
+    m = metrics_jit(grid_map, gentle, 3, **bounds)
     assert isinstance(m, PathMetrics)
     assert bool(m.clearance_ok) and bool(m.curvature_ok)
     # A sharp corner: curvature fails; a tight bound on clearance fails.
     sharp = pad([[5.0, 0.0], [9.0, 0.0], [5.0, 0.5]])
-    m = metrics_jit(grid_map, sharp, 3, min_clearance_m=5.0)
+    m = metrics_jit(grid_map, sharp, 3, **(bounds | {"min_clearance_m": 5.0}))
     assert not bool(m.curvature_ok)
     assert not bool(m.clearance_ok)
     # The bounds are traced: one compile serves any value.
-    m2 = metrics_jit(grid_map, sharp, 3, max_curvature_per_m=100.0)
+    m2 = metrics_jit(
+        grid_map, sharp, 3, **(bounds | {"max_curvature_per_m": 100.0})
+    )
     assert bool(m2.curvature_ok)
 
 

@@ -112,3 +112,14 @@ def test_unreachable_and_overflow():
         jnp.asarray(nbr), jnp.asarray(weight), 0, 1, max_sweeps=3
     )
     assert not bool(capped.converged) and int(capped.sweeps) == 3
+
+
+def test_eager_equals_jit():
+    rng = np.random.default_rng(42)
+    nbr, weight = random_graph(rng, n=20, k=3)
+    args = (jnp.asarray(nbr), jnp.asarray(weight), 0, 1)
+    jitted = jax.jit(search.relax, static_argnums=(2, 3))(*args)
+    with jax.disable_jit():
+        eager = search.relax(*args)
+    np.testing.assert_array_equal(eager.cost, jitted.cost)
+    np.testing.assert_array_equal(eager.parent, jitted.parent)

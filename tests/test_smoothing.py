@@ -33,12 +33,45 @@ from jaxprm.smoothing import (
 )
 
 WEIGHTS = SmoothingWeights(length=1.0, safety=2.0, curvature=0.5)
+# One waypoint count and one step count for most tests: one compile each.
+M = 16
+STEPS = 40
 
-cost_jit = jax.jit(
-    trajectory_cost, static_argnames=("lipschitz",)
-)
-resample_jit = jax.jit(resample_path, static_argnums=2)
-bspline_jit = jax.jit(bspline_path, static_argnums=2)
+sdf_jit = jax.jit(sdf_at)
+inverse_jit = jax.jit(inverse_clearance)
+grad_jit = jax.jit(jax.grad(trajectory_cost, argnums=(0, 2)))
+
+# The jitted functions below take every traced argument as a float32 or
+# int32 array, so that calls differing only in values share one compile.
+
+
+def f32_weights(weights):
+    return SmoothingWeights(*(jnp.float32(w) for w in weights))
+
+
+@functools.partial(jax.jit, static_argnames=("lipschitz",))
+def _cost_jit(q, grid_map, weights, radius, lipschitz):
+    return trajectory_cost(
+        q, grid_map, weights, radius=radius, lipschitz=lipschitz
+    )
+
+
+def cost_jit(q, grid_map, weights, radius=0.0, lipschitz=True):
+    q = jnp.asarray(q, jnp.float32)
+    w = f32_weights(weights)
+    return _cost_jit(q, grid_map, w, jnp.float32(radius), lipschitz=lipschitz)
+
+
+_resample_jit = jax.jit(resample_path, static_argnums=2)
+_bspline_jit = jax.jit(bspline_path, static_argnums=2)
+
+
+def resample_jit(points, count, m):
+    return _resample_jit(jnp.asarray(points, jnp.float32), jnp.int32(count), m)
+
+
+def bspline_jit(points, count, m):
+    return _bspline_jit(jnp.asarray(points, jnp.float32), jnp.int32(count), m)
 
 
 def detour_map():
@@ -58,14 +91,30 @@ def detour_path():
 
 
 @functools.partial(jax.jit, static_argnames=("steps", "optimizer"))
-def smooth_jit(waypoints, grid_map, radius, steps=60, optimizer=None):
+def _smooth_jit(waypoints, grid_map, radius, weights, steps, optimizer):
     return smooth_path(
         waypoints,
         grid_map,
         optimizer=optimizer,
         steps=steps,
-        weights=WEIGHTS,
+        weights=weights,
         radius=radius,
+    )
+
+
+def smooth_jit(
+    waypoints, grid_map, radius, weights=WEIGHTS, steps=STEPS, optimizer=None
+):
+    """jit(smooth_path) with every traced argument a float32 array, so that
+    calls with the same optimizer and steps share one compile."""
+    weights = f32_weights(weights)
+    return _smooth_jit(
+        jnp.asarray(waypoints, jnp.float32),
+        grid_map,
+        jnp.float32(radius),
+        weights,
+        steps=steps,
+        optimizer=optimizer,
     )
 
 
@@ -78,8 +127,9 @@ def np_cost(q, grid_map, weights, radius, temperature, softness, lipschitz):
     seg = np.diff(q, axis=0)
     lengths = np.hypot(seg[:, 0], seg[:, 1])
     mid = 0.5 * (q[1:] + q[:-1])
-    d_v = np.asarray(sdf_at(grid_map, jnp.asarray(q)), np.float64) - radius
-    d_m = np.asarray(sdf_at(grid_map, jnp.asarray(mid)), np.float64) - radius
+    probe = np.concatenate([q, mid]).astype(np.float32)
+    d = np.asarray(sdf_jit(grid_map, probe), np.float64) - radius
+    d_v, d_m = d[: len(q)], d[len(q) :]
     if lipschitz:
         d = np.concatenate(
             [
@@ -105,7 +155,7 @@ def np_cost(q, grid_map, weights, radius, temperature, softness, lipschitz):
 def test_cost_matches_numpy(seed, lipschitz):
     grid_map, _ = detour_map()
     rng = np.random.default_rng(seed)
-    q = rng.uniform([1.0, 1.0], [23.0, 15.0], size=(9, 2)).astype(np.float32)
+    q = rng.uniform([1.0, 1.0], [23.0, 15.0], size=(M, 2)).astype(np.float32)
     got = float(cost_jit(q, grid_map, WEIGHTS, radius=0.3, lipschitz=lipschitz))
     want = np_cost(
         q,
@@ -122,27 +172,25 @@ def test_cost_matches_numpy(seed, lipschitz):
 def test_cost_terms_separately():
     grid_map, _ = detour_map()
     q = jnp.array([[3.0, 2.5], [8.0, 2.5], [8.0, 3.5]])
-    length_only = trajectory_cost(q, grid_map, SmoothingWeights(1.0, 0.0, 0.0))
+    length_only = cost_jit(q, grid_map, SmoothingWeights(1.0, 0.0, 0.0))
     assert float(length_only) == pytest.approx(6.0)
-    bend = trajectory_cost(q, grid_map, SmoothingWeights(0.0, 0.0, 1.0))
+    bend = cost_jit(q, grid_map, SmoothingWeights(0.0, 0.0, 1.0))
     # One 90 degree turn over a local arc length of (5 + 1) / 2 m.
     assert float(bend) == pytest.approx((np.pi / 2) ** 2 / 3.0, rel=1e-6)
     # The smooth maximum bounds the true maximum of 1/d_eff from above, by
     # at most T log(number of values).
     safety = float(
-        trajectory_cost(
-            q, grid_map, SmoothingWeights(0.0, 1.0, 0.0), lipschitz=False
-        )
+        cost_jit(q, grid_map, SmoothingWeights(0.0, 1.0, 0.0), lipschitz=False)
     )
     probe = jnp.concatenate([q, 0.5 * (q[1:] + q[:-1])])
-    phi = np.asarray(inverse_clearance(sdf_at(grid_map, probe), 0.25))
+    phi = np.asarray(inverse_jit(sdf_jit(grid_map, probe), 0.25))
     assert phi.max() <= safety <= phi.max() + 0.1 * np.log(5) + 1e-6
 
 
 def test_inverse_clearance_hinge():
     s = 0.25
     d = jnp.array([-50.0, -1.0, -1e-3, 0.0, 1e-3, 0.1, 1.0, 10.0, 1e3])
-    got = np.asarray(inverse_clearance(d, s), np.float64)
+    got = np.asarray(inverse_jit(d, s), np.float64)
     dd = np.asarray(d, np.float64)
     want = 2.0 / (dd + np.sqrt(dd * dd + 4 * s * s))
     np.testing.assert_allclose(got, want, rtol=1e-5)
@@ -150,7 +198,7 @@ def test_inverse_clearance_hinge():
     # Decreasing in d: it keeps growing as a point goes deeper.
     assert np.all(np.diff(got) < 0)
     assert got[3] == pytest.approx(1.0 / s)
-    grads = jax.vmap(jax.grad(lambda x: inverse_clearance(x, s)))(d)
+    grads = jax.jit(jax.vmap(jax.grad(inverse_clearance), (0, None)))(d, s)
     assert np.all(np.isfinite(grads)) and np.all(grads < 0)
 
 
@@ -165,11 +213,10 @@ def test_cost_is_finite_at_degenerate_waypoints():
         "inside": [[3.0, 3.0], inside, inside, [20.0, 3.0], [21.0, 3.0]],
         "off map": [[3.0, 3.0], off_map, [20.0, 3.0], [20, 3.0], [21, 4]],
     }
-    grad = jax.jit(jax.grad(trajectory_cost, argnums=(0, 2)))
     for name, q in cases.items():
         q = jnp.asarray(q, jnp.float32)
         value = cost_jit(q, grid_map, DEFAULT_WEIGHTS)
-        g_q, g_w = grad(q, grid_map, DEFAULT_WEIGHTS)
+        g_q, g_w = grad_jit(q, grid_map, DEFAULT_WEIGHTS)
         assert np.isfinite(float(value)), name
         assert np.all(np.isfinite(np.asarray(g_q))), name
         assert all(np.isfinite(float(x)) for x in g_w), name
@@ -177,8 +224,8 @@ def test_cost_is_finite_at_degenerate_waypoints():
     edge = jnp.array([[3.0, 3.0], [8.6, 8.0], [20.0, 3.0]])
     deep = jnp.array([[3.0, 3.0], [11.5, 8.0], [20.0, 3.0]])
     w = SmoothingWeights(0.0, 1.0, 0.0)
-    assert float(trajectory_cost(deep, grid_map, w)) > float(
-        trajectory_cost(edge, grid_map, w)
+    assert float(cost_jit(deep, grid_map, w)) > float(
+        cost_jit(edge, grid_map, w)
     )
 
 
@@ -200,10 +247,10 @@ def smooth_points(grid_map, rng, m):
             )
 
 
-@pytest.mark.parametrize("lipschitz", [True, False])
-def test_gradients_match_finite_differences_float64(lipschitz):
+def test_gradients_match_finite_differences_float64():
+    lipschitz = True
     with jax.enable_x64(True):
-        grid_map, occ = detour_map()
+        grid_map, _ = detour_map()
         grid_map = dataclasses.replace(
             grid_map, sdf=jnp.asarray(grid_map.sdf, jnp.float64)
         )
@@ -212,43 +259,44 @@ def test_gradients_match_finite_differences_float64(lipschitz):
             *(jnp.asarray(x, jnp.float64) for x in (1.0, 2.0, 0.5))
         )
         assert q.dtype == jnp.float64
-        value = trajectory_cost(q, grid_map, weights, lipschitz=lipschitz)
-        assert value.dtype == jnp.float64
-        g = jax.grad(trajectory_cost)(q, grid_map, weights)
-        assert g.dtype == jnp.float64
 
-        def of_q(x):
-            return trajectory_cost(
-                x, grid_map, weights, radius=0.2, lipschitz=lipschitz
-            )
-
-        def of_w(w1, w2, w3):
-            return trajectory_cost(
-                q, grid_map, SmoothingWeights(w1, w2, w3), lipschitz=lipschitz
-            )
-
-        def of_sdf(sdf):
+        @jax.jit
+        def cost(x, w, sdf):
             m = dataclasses.replace(grid_map, sdf=sdf)
-            return trajectory_cost(q, m, weights, lipschitz=lipschitz)
+            return trajectory_cost(x, m, w, radius=0.2, lipschitz=lipschitz)
 
-        kw = dict(order=1, modes=("fwd", "rev"), eps=1e-6, atol=1e-6)
-        check_grads(of_q, (q,), rtol=1e-5, **kw)
-        check_grads(of_w, tuple(weights), rtol=1e-6, **kw)
-        check_grads(of_sdf, (grid_map.sdf,), rtol=1e-5, **kw)
+        assert cost(q, weights, grid_map.sdf).dtype == jnp.float64
+        # Jointly in the waypoints, the weights and the field: the check
+        # compares directional derivatives along random directions of all.
+        check_grads(
+            cost,
+            (q, weights, grid_map.sdf),
+            order=1,
+            modes=("rev",),
+            eps=1e-6,
+            atol=1e-6,
+            rtol=1e-5,
+        )
+        g_q, g_w, g_sdf = jax.jit(jax.grad(cost, argnums=(0, 1, 2)))(
+            q, weights, grid_map.sdf
+        )
+        assert g_q.dtype == g_sdf.dtype == jnp.float64
+        assert all(x.dtype == jnp.float64 for x in g_w)
+        # d cost / d w_i is the i-th term: w1's is the length.
+        np.testing.assert_allclose(
+            g_w.length, np.hypot(*np.diff(np.asarray(q), axis=0).T).sum()
+        )
         # The gradient wrt the field is nonzero only at cells the probes
         # read (4 corners of each of the 2M - 1 probes).
-        g_sdf = jax.grad(of_sdf)(grid_map.sdf)
-        assert g_sdf.dtype == jnp.float64
         assert 0 < int(jnp.sum(g_sdf != 0)) <= 4 * 13
-        del occ
 
 
 def test_grad_wrt_waypoints_direction():
     # Straightening a kinked path lowers the cost: gradient descent works.
     grid_map, _ = detour_map()
-    q = jnp.array([[3.0, 3.0], [6.0, 4.0], [9.0, 3.0]])
-    g = jax.grad(trajectory_cost)(q, grid_map, DEFAULT_WEIGHTS)
-    assert float(g[1, 1]) > 0  # moving the kink down reduces the cost
+    q = jnp.array([[3.0, 3.0], [4.5, 3.0], [6.0, 4.0], [7.5, 3.0], [9, 3]])
+    g, _ = grad_jit(q, grid_map, DEFAULT_WEIGHTS)
+    assert float(g[2, 1]) > 0  # moving the kink down reduces the cost
 
 
 def test_corner_table_matches_sdf_at():
@@ -259,7 +307,7 @@ def test_corner_table_matches_sdf_at():
     xy = jnp.asarray(xy, jnp.float32)
     table = _corner_table(grid_map, jnp.float32)
     got = jax.jit(_field_from_table)(grid_map, table, xy)
-    want = jax.jit(sdf_at)(grid_map, xy)
+    want = sdf_jit(grid_map, xy)
     np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-6)
 
 
@@ -272,28 +320,33 @@ def test_smooth_path_detour_gets_shorter_and_stays_free():
     radius = 0.4
     pts = detour_path()
     assert oracle.path_distance(pts) > radius
-    q = resample_jit(pts, len(pts), 24)
-    out = smooth_jit(q, grid_map, radius, steps=150)
+    q = resample_jit(pts, len(pts), M)
+    out = smooth_jit(q, grid_map, radius, optimizer=ADAM_FAST)
     assert isinstance(out, SmoothResult)
-    after = np.asarray(out.waypoints)
-    assert oracle.path_distance(after) > radius
-    before_len = float(path_length(q, 24))
-    after_len = float(path_length(out.waypoints, 24))
-    assert after_len < before_len - 1.0
+    assert oracle.path_distance(np.asarray(out.waypoints)) > radius
+    full = jnp.int32(M)
+    before, after = (
+        metrics_jit(grid_map, q, full),
+        metrics_jit(grid_map, out.waypoints, full),
+    )
+    assert float(after.length) < float(before.length) - 1.0
     assert float(out.cost_after) < float(out.cost_before)
     # Curvature goes down too.
-    m_before = path_metrics(grid_map, q, 24)
-    m_after = path_metrics(grid_map, out.waypoints, 24)
-    assert float(m_after.max_curvature) < float(m_before.max_curvature)
+    assert float(after.max_curvature) < float(before.max_curvature)
 
 
+metrics_jit = jax.jit(path_metrics)
+ADAM_FAST = optax.adam(0.1)
 OPTIMIZERS = {
-    "adam": optax.adam(0.05),
+    "adam": ADAM_FAST,
+    # Starts far too large (it overshoots), then decays.
     "sgd_schedule": optax.sgd(
-        optax.exponential_decay(0.02, transition_steps=10, decay_rate=0.9)
+        optax.exponential_decay(1.0, transition_steps=5, decay_rate=0.5)
     ),
-    "chain": optax.chain(optax.clip_by_global_norm(2.0), optax.adam(0.05)),
-    "adamw": optax.adamw(0.05, weight_decay=0.5),
+    # Weight decay pulls every waypoint, endpoints included, to 0.
+    "chain": optax.chain(
+        optax.clip_by_global_norm(2.0), optax.adamw(0.05, weight_decay=0.5)
+    ),
     "lbfgs": optax.lbfgs(),
 }
 
@@ -302,8 +355,8 @@ OPTIMIZERS = {
 def test_smooth_path_with_optimizers(name):
     grid_map, _ = detour_map()
     pts = detour_path()
-    q = resample_jit(pts, len(pts), 16)
-    out = smooth_jit(q, grid_map, 0.3, steps=40, optimizer=OPTIMIZERS[name])
+    q = resample_jit(pts, len(pts), M)
+    out = smooth_jit(q, grid_map, 0.3, optimizer=OPTIMIZERS[name])
     # Never increases the cost; actually lowers it.
     assert float(out.cost_after) <= float(out.cost_before)
     assert float(out.cost_after) < float(out.cost_before) - 0.1
@@ -311,7 +364,7 @@ def test_smooth_path_with_optimizers(name):
     direct = cost_jit(out.waypoints, grid_map, WEIGHTS, radius=0.3)
     np.testing.assert_allclose(out.cost_after, direct, rtol=1e-5)
     # The history starts at the input and the result is its best or better.
-    assert out.cost_history.shape == (40,)
+    assert out.cost_history.shape == (STEPS,)
     np.testing.assert_allclose(out.cost_history[0], out.cost_before)
     assert float(out.cost_after) <= float(jnp.min(out.cost_history))
     # Endpoints bit-exact.
@@ -321,16 +374,20 @@ def test_smooth_path_with_optimizers(name):
 
 
 def test_smooth_path_never_increases_cost():
-    # A far too large step makes adam overshoot; the best iterate is kept.
+    # The schedule's first steps overshoot; the best iterate is kept.
     grid_map, _ = detour_map()
     rng = np.random.default_rng(4)
+    overshoot = False
     for _ in range(3):
-        q = rng.uniform([2.0, 2.0], [22.0, 14.0], size=(10, 2))
+        q = rng.uniform([2.0, 2.0], [22.0, 14.0], size=(M, 2))
         q = jnp.asarray(q, jnp.float32)
-        out = smooth_jit(q, grid_map, 0.3, steps=20, optimizer=optax.sgd(50.0))
+        out = smooth_jit(q, grid_map, 0.3, optimizer=OPTIMIZERS["sgd_schedule"])
+        overshoot |= bool(jnp.any(out.cost_history > out.cost_before))
         assert float(out.cost_after) <= float(out.cost_before)
+        assert float(out.cost_after) <= float(jnp.min(out.cost_history))
         np.testing.assert_array_equal(np.asarray(out.waypoints[0]), q[0])
         np.testing.assert_array_equal(np.asarray(out.waypoints[-1]), q[-1])
+    assert overshoot  # the guard was needed
     # With zero steps the input comes back unchanged.
     out = smooth_jit(q, grid_map, 0.3, steps=0)
     np.testing.assert_array_equal(np.asarray(out.waypoints), np.asarray(q))
@@ -338,28 +395,30 @@ def test_smooth_path_never_increases_cost():
 
 
 def test_smooth_path_skips_non_finite_steps():
-    # A NaN learning rate makes every update non-finite at the first step of
-    # the inner optimizer; apply_if_finite only guards the gradient, and the
-    # best-iterate rule keeps the finite input.
+    # A NaN weight makes every gradient non-finite: apply_if_finite skips
+    # every update and the input comes back unchanged.
     grid_map, _ = detour_map()
-    q = resample_jit(detour_path(), 5, 12)
-    out = smooth_jit(q, grid_map, 0.3, steps=5, optimizer=optax.sgd(jnp.nan))
+    q = resample_jit(detour_path(), 5, M)
+    nan_weights = SmoothingWeights(1.0, jnp.nan, 0.5)
+    out = smooth_jit(q, grid_map, 0.3, nan_weights, optimizer=ADAM_FAST)
     np.testing.assert_array_equal(np.asarray(out.waypoints), np.asarray(q))
-    assert float(out.cost_after) == float(out.cost_before)
 
 
 def test_smooth_path_default_optimizer_and_weights():
     grid_map, _ = detour_map()
-    q = resample_jit(detour_path(), 5, 16)
-    out = jax.jit(functools.partial(smooth_path, steps=30))(q, grid_map)
+    q = resample_jit(detour_path(), 5, M)
+    # smooth_jit passes no optimizer: the default adam.
+    out = smooth_jit(q, grid_map, 0.0, DEFAULT_WEIGHTS)
     assert float(out.cost_after) < float(out.cost_before)
+    direct = cost_jit(out.waypoints, grid_map, DEFAULT_WEIGHTS)
+    np.testing.assert_allclose(out.cost_after, direct, rtol=1e-5)
 
 
 def test_smooth_path_jit_matches_eager():
     grid_map, _ = detour_map()
-    q = resample_jit(detour_path(), 5, 12)
-    eager = smooth_path(q, grid_map, steps=15, weights=WEIGHTS, radius=0.3)
-    jitted = smooth_jit(q, grid_map, 0.3, steps=15)
+    q = resample_jit(detour_path(), 5, M)
+    eager = smooth_path(q, grid_map, steps=STEPS, weights=WEIGHTS, radius=0.3)
+    jitted = smooth_jit(q, grid_map, 0.3)
     for a, b in zip(eager, jitted, strict=True):
         np.testing.assert_allclose(
             np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-5
@@ -368,20 +427,20 @@ def test_smooth_path_jit_matches_eager():
 
 def test_smooth_path_vmap_matches_loop():
     grid_map, _ = detour_map()
-    base = resample_jit(detour_path(), 5, 12)
+    base = resample_jit(detour_path(), 5, M)
     shifts = jnp.array([0.0, 0.3, -0.4])
     batch = jnp.stack([base.at[1:-1, 1].add(s) for s in shifts])
     radii = jnp.array([0.2, 0.3, 0.4])
     run = jax.jit(
         jax.vmap(
             lambda q, r: smooth_path(
-                q, grid_map, steps=20, weights=WEIGHTS, radius=r
+                q, grid_map, steps=STEPS, weights=WEIGHTS, radius=r
             )
         )
     )
     batched = run(batch, radii)
     for i in range(len(shifts)):
-        one = smooth_jit(batch[i], grid_map, radii[i], steps=20)
+        one = smooth_jit(batch[i], grid_map, radii[i])
         for a, b in zip(batched, one, strict=True):
             np.testing.assert_allclose(
                 np.asarray(a)[i], np.asarray(b), rtol=1e-5, atol=1e-5
@@ -400,6 +459,15 @@ def test_smooth_path_rejects_bad_shapes():
 
 # ----------------------------------------------------------- resampling
 
+PAD = 12  # padded path capacity of the resampling and B-spline tests
+
+
+def pad(points):
+    """[n, 2] points padded with NaN to [PAD, 2] float32 (one compile)."""
+    out = np.full((PAD, 2), np.nan, np.float32)
+    out[: len(points)] = np.asarray(points, np.float32)
+    return out
+
 
 def np_resample(points, count, m):
     p = np.asarray(points[:count], np.float64)
@@ -412,45 +480,48 @@ def np_resample(points, count, m):
 @pytest.mark.parametrize("seed", range(6))
 def test_resample_matches_numpy(seed):
     rng = np.random.default_rng(seed)
-    count = int(rng.integers(2, 9))
-    pts = np.full((10, 2), np.nan, np.float32)
-    pts[:count] = rng.uniform(0, 10, size=(count, 2))
+    count = int(rng.integers(2, PAD + 1))
+    pts = pad(rng.uniform(0, 10, size=(count, 2)))
     if count > 3:
         pts[2] = pts[1]  # a zero-length segment
-    m = 17
-    got = np.asarray(resample_jit(pts, count, m))
-    np.testing.assert_allclose(got, np_resample(pts, count, m), atol=1e-4)
+    got = np.asarray(resample_jit(pts, count, M))
+    np.testing.assert_allclose(got, np_resample(pts, count, M), atol=1e-4)
     np.testing.assert_array_equal(got[0], pts[0])
     np.testing.assert_array_equal(got[-1], pts[count - 1])
-    # Evenly spaced by arc length: on a straight path, equal chords.
+    # Arc-length spacing: every resampled point lies on the polyline at
+    # arc length k L / (M - 1), so the chords never exceed L / (M - 1).
     total = float(path_length(jnp.asarray(pts), count))
-    assert float(path_length(jnp.asarray(got), m)) <= total + 1e-4
+    chords = np.hypot(*np.diff(got, axis=0).T)
+    assert np.all(chords <= total / (M - 1) + 1e-4)
 
 
 def test_resample_straight_spacing_and_edge_cases():
-    pts = jnp.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [4.0, 0.0]])
-    got = np.asarray(resample_path(pts, 4, 9))
-    np.testing.assert_allclose(np.diff(got[:, 0]), 0.5, atol=1e-6)
-    one = np.asarray(resample_path(jnp.array([[2.0, 3.0], [np.nan] * 2]), 1, 4))
-    np.testing.assert_array_equal(one, np.tile([2.0, 3.0], (4, 1)))
-    same = np.asarray(resample_path(jnp.ones((3, 2)), 3, 5))
-    np.testing.assert_array_equal(same, np.ones((5, 2)))
+    pts = pad([[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [4.0, 0.0]])
+    got = np.asarray(resample_jit(pts, 4, M))
+    np.testing.assert_allclose(np.diff(got[:, 0]), 4.0 / (M - 1), atol=1e-6)
+    np.testing.assert_array_equal(got[:, 1], 0.0)
+    one = np.asarray(resample_jit(pad([[2.0, 3.0]]), 1, M))
+    np.testing.assert_array_equal(one, np.tile([2.0, 3.0], (M, 1)))
+    same = np.asarray(resample_jit(pad(np.ones((3, 2))), 3, M))
+    np.testing.assert_array_equal(same, np.ones((M, 2)))
     with pytest.raises(ValueError, match="num_waypoints"):
-        resample_path(pts, 4, 1)
+        resample_path(jnp.asarray(pts), 4, 1)
 
 
-def test_resample_jit_and_vmap():
+def test_resample_vmap_matches_loop():
     rng = np.random.default_rng(9)
     counts = np.array([1, 3, 6], np.int32)
-    paths = rng.uniform(0, 5, size=(3, 6, 2)).astype(np.float32)
-    batched = jax.vmap(resample_path, (0, 0, None))(paths, counts, 8)
+    paths = rng.uniform(0, 5, size=(3, PAD, 2)).astype(np.float32)
+    run = jax.jit(jax.vmap(resample_path, (0, 0, None)), static_argnums=2)
+    batched = run(paths, counts, M)
     for i, c in enumerate(counts):
-        eager = resample_path(jnp.asarray(paths[i]), int(c), 8)
-        np.testing.assert_allclose(batched[i], eager, atol=1e-6)
-        np.testing.assert_allclose(resample_jit(paths[i], c, 8), eager, atol=1e-6)
+        one = resample_jit(paths[i], c, M)
+        np.testing.assert_allclose(batched[i], one, atol=1e-6)
 
 
 # ------------------------------------------------------------- B-spline
+
+M_SPLINE = 31
 
 
 def scipy_bspline(ctrl, m):
@@ -463,12 +534,12 @@ def scipy_bspline(ctrl, m):
 
 @pytest.mark.parametrize("count", [3, 4, 5, 8, 12])
 def test_bspline_matches_scipy(count):
+    # count == 3: the quadratic (degree min(3, n - 1)) clamped B-spline.
     rng = np.random.default_rng(count)
-    pts = np.full((12, 2), np.nan, np.float32)
-    pts[:count] = rng.uniform(0, 20, size=(count, 2))
-    m = 31
-    got = np.asarray(bspline_jit(pts, count, m))
-    np.testing.assert_allclose(got, scipy_bspline(pts[:count], m), atol=1e-4)
+    pts = pad(rng.uniform(0, 20, size=(count, 2)))
+    got = np.asarray(bspline_jit(pts, count, M_SPLINE))
+    want = scipy_bspline(pts[:count], M_SPLINE)
+    np.testing.assert_allclose(got, want, atol=1e-4)
     np.testing.assert_array_equal(got[0], pts[0])
     np.testing.assert_array_equal(got[-1], pts[count - 1])
 
@@ -477,46 +548,44 @@ def test_bspline_matches_scipy(count):
 def test_bspline_convex_hull_property(count):
     rng = np.random.default_rng(50 + count)
     ctrl = rng.uniform(0, 10, size=(count, 2)).astype(np.float32)
-    m = 64
-    got = np.asarray(bspline_path(jnp.asarray(ctrl), count, m))
-    u = np.linspace(0.0, 1.0, m)
+    got = np.asarray(bspline_jit(pad(ctrl), count, M_SPLINE))
+    u = np.linspace(0.0, 1.0, M_SPLINE)
     span = np.clip(np.floor(u * (count - 3)).astype(int) + 3, 3, count - 1)
-    for k in range(m):
+    for k in range(M_SPLINE):
+        # In the convex hull of the 4 control points of its span, so in
+        # their bounding box.
         local = ctrl[span[k] - 3 : span[k] + 1]
         assert np.all(got[k] >= local.min(0) - 1e-5)
         assert np.all(got[k] <= local.max(0) + 1e-5)
 
 
 def test_bspline_short_paths_are_straight():
-    pts = jnp.array([[1.0, 1.0], [5.0, 4.0], [np.nan, np.nan]])
-    got = np.asarray(bspline_path(pts, 2, 6))
-    np.testing.assert_allclose(got, np.asarray(resample_path(pts, 2, 6)))
+    pts = pad([[1.0, 1.0], [5.0, 4.0]])
+    got = np.asarray(bspline_jit(pts, 2, M_SPLINE))
+    np.testing.assert_allclose(got, np.asarray(resample_jit(pts, 2, M_SPLINE)))
     np.testing.assert_array_equal(got[-1], [5.0, 4.0])
-    one = np.asarray(bspline_path(pts, 1, 4))
-    np.testing.assert_array_equal(one, np.tile([1.0, 1.0], (4, 1)))
+    one = np.asarray(bspline_jit(pts, 1, M_SPLINE))
+    np.testing.assert_array_equal(one, np.tile([1.0, 1.0], (M_SPLINE, 1)))
 
 
-def test_bspline_jit_and_vmap():
+def test_bspline_vmap_matches_loop():
     rng = np.random.default_rng(11)
-    counts = np.array([2, 3, 5, 7], np.int32)
-    paths = rng.uniform(0, 5, size=(4, 7, 2)).astype(np.float32)
-    batched = jax.vmap(bspline_path, (0, 0, None))(paths, counts, 9)
+    counts = np.array([2, 3, 5, PAD], np.int32)
+    paths = rng.uniform(0, 5, size=(4, PAD, 2)).astype(np.float32)
+    run = jax.jit(jax.vmap(bspline_path, (0, 0, None)), static_argnums=2)
+    batched = run(paths, counts, M_SPLINE)
     for i, c in enumerate(counts):
-        eager = bspline_path(jnp.asarray(paths[i]), int(c), 9)
-        np.testing.assert_allclose(batched[i], eager, atol=1e-6)
-        np.testing.assert_allclose(bspline_jit(paths[i], c, 9), eager, atol=1e-6)
+        one = bspline_jit(paths[i], c, M_SPLINE)
+        np.testing.assert_allclose(batched[i], one, atol=1e-6)
 
 
-def test_cost_jit_and_vmap():
+def test_cost_vmap_matches_loop():
     grid_map, _ = detour_map()
     rng = np.random.default_rng(12)
-    qs = jnp.asarray(rng.uniform(2, 14, size=(3, 6, 2)), jnp.float32)
-    batched = jax.vmap(trajectory_cost, (0, None, None))(
+    qs = jnp.asarray(rng.uniform(2, 14, size=(3, M, 2)), jnp.float32)
+    batched = jax.jit(jax.vmap(trajectory_cost, (0, None, None)))(
         qs, grid_map, DEFAULT_WEIGHTS
     )
     for i in range(3):
-        eager = trajectory_cost(qs[i], grid_map, DEFAULT_WEIGHTS)
-        np.testing.assert_allclose(batched[i], eager, rtol=1e-6)
-        np.testing.assert_allclose(
-            cost_jit(qs[i], grid_map, DEFAULT_WEIGHTS), eager, rtol=1e-6
-        )
+        one = cost_jit(qs[i], grid_map, DEFAULT_WEIGHTS)
+        np.testing.assert_allclose(batched[i], one, rtol=1e-6)

@@ -1,0 +1,217 @@
+"""The `jaxprm` command line.
+
+    jaxprm plan [MAP] [--start X Y] [--goal X Y] [--pixels] [--nodes N]
+                [--k K] [--method astar-prm|prm] [--seed S] [--radius R]
+                [--out DIR]
+    jaxprm render [MAP] [--out DIR]
+
+With no map, `plan` solves the paper's reference problem on the shipped
+warehouse map and writes DIR/plan.json (inputs, metrics, waypoints) and
+DIR/plan.png (map, roadmap edges, raw and final path). Errors print one
+line naming the problem and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+DEFAULT_MAP = Path(__file__).resolve().parent.parent / "maps" / "warehouse.yaml"
+
+
+class CliError(ValueError):
+    """A problem with the command line, reported in one line."""
+
+
+def _default_map() -> Path:
+    if DEFAULT_MAP.exists():
+        return DEFAULT_MAP
+    raise CliError(
+        f"no map given and the shipped map {DEFAULT_MAP} is missing"
+    )
+
+
+def _endpoints(args, grid_map, map_path):
+    from . import map_files
+    from .maps import pixel_to_world
+
+    ref = map_files.reference_problem(map_path)
+    points = []
+    for name, given in (("start", args.start), ("goal", args.goal)):
+        if given is None:
+            if ref is None:
+                raise CliError(
+                    f"--{name} is required: {map_path} has no reference "
+                    "problem"
+                )
+            points.append(np.asarray(ref[0 if name == "start" else 1]))
+        elif args.pixels:
+            points.append(np.asarray(pixel_to_world(grid_map, given)))
+        else:
+            points.append(np.asarray(given, np.float64))
+    return points
+
+
+def _to_jsonable(x):
+    arr = np.asarray(x)
+    if arr.dtype == bool:
+        return arr.tolist()
+    if np.issubdtype(arr.dtype, np.integer):
+        return arr.tolist()
+    out = arr.astype(float)
+    if out.ndim == 0:
+        v = float(out)
+        return v if np.isfinite(v) else None
+    return [v if np.isfinite(v) else None for v in out.reshape(-1).tolist()]
+
+
+def cmd_plan(args) -> int:
+    import jax
+
+    from . import map_files, plot
+    from .planner import PlannerConfig, describe, plan
+
+    map_path = Path(args.map) if args.map else _default_map()
+    grid_map = map_files.load_map(map_path)
+    start, goal = _endpoints(args, grid_map, map_path)
+    config = PlannerConfig(
+        n_nodes=args.nodes,
+        k_max=args.k,
+        method=args.method,
+        heuristic=args.heuristic,
+        keep_roadmap=True,
+    )
+    key = jax.random.key(args.seed)
+    t0 = time.perf_counter()
+    result = plan(grid_map, start, goal, key, config, radius=args.radius)
+    jax.block_until_ready(result)
+    first_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    result = plan(grid_map, start, goal, key, config, radius=args.radius)
+    jax.block_until_ready(result)
+    run_s = time.perf_counter() - t0
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    waypoints = result.waypoints()
+    metrics = {
+        name: _to_jsonable(getattr(result, name))
+        for name in result._fields
+        if name not in ("roadmap", "raw_path", "path", "raw_count")
+        and np.ndim(getattr(result, name)) == 0
+    }
+    record = {
+        "inputs": {
+            "map": str(map_path),
+            "start": [float(v) for v in start],
+            "goal": [float(v) for v in goal],
+            "nodes": args.nodes,
+            "k": args.k,
+            "method": args.method,
+            "heuristic": args.heuristic,
+            "seed": args.seed,
+            "radius": args.radius,
+        },
+        "metrics": metrics,
+        "status": describe(result.status),
+        "time_s": {"first_call_with_compile": first_s, "run": run_s},
+        "waypoints": np.asarray(waypoints, float).tolist(),
+        "raw_waypoints": np.asarray(result.raw_waypoints(), float).tolist(),
+    }
+    tmp = out / "plan.json.tmp"
+    tmp.write_text(json.dumps(record, indent=2))
+    os.replace(tmp, out / "plan.json")
+    plot.render_plan_png(
+        grid_map,
+        result,
+        start,
+        goal,
+        out / "plan.png",
+        title=f"{args.method}, N={args.nodes}, k={args.k}, seed {args.seed}",
+    )
+    ok = bool(result.success)
+    summary = (
+        f"success={ok} length={float(result.length):.2f} m "
+        f"raw_length={float(result.raw_length):.2f} m "
+        f"time={run_s * 1e3:.1f} ms (first call {first_s:.1f} s) "
+        f"-> {out / 'plan.json'}, {out / 'plan.png'}"
+    )
+    print(summary)
+    for line in describe(result.status):
+        print(f"  status: {line}")
+    return 0
+
+
+def cmd_render(args) -> int:
+    from . import map_files, plot
+
+    map_path = Path(args.map) if args.map else _default_map()
+    grid_map = map_files.load_map(map_path)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    plot.render_map_png(grid_map, out / "map.png", title=map_path.name)
+    print(f"wrote {out / 'map.png'}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="jaxprm",
+        description="JAX-vectorised batch A*-PRM path planner",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("plan", help="plan one problem, write JSON and PNG")
+    p.add_argument("map", nargs="?", help="map file (default: warehouse)")
+    p.add_argument("--start", nargs=2, type=float, metavar=("X", "Y"))
+    p.add_argument("--goal", nargs=2, type=float, metavar=("X", "Y"))
+    p.add_argument(
+        "--pixels",
+        action="store_true",
+        help="--start/--goal are (column, row) pixels from the top-left",
+    )
+    p.add_argument("--nodes", type=int, default=1000)
+    p.add_argument("--k", type=int, default=10)
+    p.add_argument("--method", default="astar-prm")
+    p.add_argument("--heuristic", default="euclidean")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--radius", type=float, default=0.5, help="metres")
+    p.add_argument("--out", default="out")
+    p.set_defaults(handler=cmd_plan)
+
+    r = sub.add_parser("render", help="draw a map and its distance field")
+    r.add_argument("map", nargs="?", help="map file (default: warehouse)")
+    r.add_argument("--out", default="out")
+    r.set_defaults(handler=cmd_render)
+
+    try:
+        from .sweep import add_cli
+    except ImportError:
+        add_cli = None
+    if add_cli is not None:
+        add_cli(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    """Entry point of the `jaxprm` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.handler(args) or 0)
+    except (ValueError, FileNotFoundError, OSError) as err:
+        print(f"jaxprm: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("jaxprm: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

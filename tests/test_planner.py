@@ -1,0 +1,266 @@
+"""End-to-end planner tests: oracle-checked paths, Dijkstra costs, batching,
+flags and input validation."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from helpers import room_map, walled_goal_map
+from oracle import ObstacleOracle
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+import jaxprm
+from jaxprm import PlannerConfig, Status, plan, plan_batch, search
+from jaxprm.planner import _plan_jit
+
+START, GOAL = (2.0, 2.0), (27.0, 17.0)
+RADIUS = 0.3
+
+
+@pytest.fixture(scope="module")
+def room():
+    return room_map(h=40, w=60, res=0.5, wall_col=30)
+
+
+def cfg(**kw):
+    base = dict(n_nodes=256, k_max=8, keep_roadmap=True)
+    base.update(kw)
+    return PlannerConfig(**base)
+
+
+def roadmap_dijkstra(rm, source=0):
+    nbr = np.asarray(rm.nbr)
+    w = np.asarray(rm.weight, np.float64)
+    n = nbr.shape[0]
+    ok = (nbr < n) & np.isfinite(w)
+    u, j = np.nonzero(ok)
+    v = nbr[u, j]
+    mat = np.full((n, n), np.inf)
+    np.minimum.at(mat, (u, v), w[u, j])
+    np.minimum.at(mat, (v, u), w[u, j])
+    fin = np.isfinite(mat)
+    graph = coo_matrix((mat[fin], np.nonzero(fin)), shape=(n, n)).tocsr()
+    return dijkstra(graph, indices=source)
+
+
+@pytest.mark.parametrize("method", ["astar-prm", "prm"])
+def test_paths_are_collision_free_and_exact_at_ends(room, method):
+    grid_map, occ = room
+    oracle = ObstacleOracle(occ, 0.5)
+    keys = jax.random.split(jax.random.key(0), 10)
+    res = plan_batch(
+        grid_map, [START] * 10, [GOAL] * 10, keys, cfg(method=method),
+        radius=RADIUS,
+    )
+    ok = np.asarray(res.success)
+    assert ok.mean() >= 0.7
+    for i in np.nonzero(ok)[0]:
+        for pts in (res.raw_waypoints(i), res.waypoints(i)):
+            assert np.array_equal(pts[0], np.float32(START))
+            assert np.array_equal(pts[-1], np.float32(GOAL))
+            assert oracle.path_distance(pts) > RADIUS
+            seg = np.linalg.norm(np.diff(pts.astype(np.float64), axis=0), axis=1)
+            assert seg.sum() >= np.linalg.norm(np.subtract(GOAL, START))
+        raw = res.raw_waypoints(i).astype(np.float64)
+        raw_len = np.linalg.norm(np.diff(raw, axis=0), axis=1).sum()
+        np.testing.assert_allclose(res.raw_length[i], raw_len, rtol=1e-5)
+        np.testing.assert_allclose(res.cost[i], raw_len, rtol=1e-5)
+        assert res.length[i] <= res.raw_length[i] + 1e-4
+        assert float(res.min_clearance[i]) > RADIUS
+
+
+@pytest.mark.parametrize("method", ["astar-prm", "prm"])
+def test_costs_equal_scipy_dijkstra(room, method):
+    grid_map, _ = room
+    res = plan(
+        grid_map, START, GOAL, jax.random.key(3), cfg(method=method),
+        radius=RADIUS,
+    )
+    rm = res.roadmap
+    ref = roadmap_dijkstra(rm)
+    np.testing.assert_allclose(float(res.cost), ref[1], rtol=1e-5)
+    # Without pruning the relaxation equals Dijkstra at every node.
+    full = search.relax(rm.nbr, rm.weight, 0, 1)
+    got = np.asarray(full.cost, np.float64)
+    assert np.array_equal(np.isfinite(got), np.isfinite(ref))
+    fin = np.isfinite(ref)
+    np.testing.assert_allclose(got[fin], ref[fin], rtol=1e-5)
+
+
+def test_batch_equals_single_plans_and_one_compile(room):
+    grid_map, _ = room
+    config = cfg()
+    keys = jax.random.split(jax.random.key(7), 4)
+    ks = np.array([8, 5, 6, 8])
+    radii = np.array([0.3, 0.25, 0.3, 0.35])
+    etas = np.array([1.0, 1.0, 1.5, 1.0])
+    batch = plan_batch(
+        grid_map, [START] * 4, [GOAL] * 4, keys, config, k=ks, radius=radii,
+        eta=etas,
+    )
+    for i in range(4):
+        one = plan(
+            grid_map, START, GOAL, keys[i], config, k=int(ks[i]),
+            radius=float(radii[i]), eta=float(etas[i]),
+        )
+        assert np.array_equal(one.waypoints(), batch.waypoints(i))
+        assert np.array_equal(one.raw_waypoints(), batch.raw_waypoints(i))
+        assert float(one.length) == float(batch.length[i])
+        assert int(one.status) == int(batch.status[i])
+    # New traced values and another map of the same shape: no recompile.
+    other, _ = room_map(h=40, w=60, res=0.5, wall_col=20)
+    before = _plan_jit._cache_size()
+    with jax.log_compiles(True):
+        again = plan_batch(
+            jaxprm.stack_maps([grid_map, other, grid_map, other]),
+            [START] * 4, [GOAL] * 4, keys, config, k=ks[::-1],
+            radius=radii[::-1], eta=1.2,
+        )
+        again2 = plan_batch(
+            jaxprm.stack_maps([other, other, grid_map, grid_map]),
+            [START] * 4, [GOAL] * 4, keys, config, k=3, radius=0.2,
+        )
+    assert _plan_jit._cache_size() == before + 1  # the stacked-map variant
+    assert np.asarray(again.success).all() and np.asarray(again2.success).all()
+
+
+def test_unreachable_goal_gives_no_path():
+    grid_map, occ = walled_goal_map()
+    res = plan(
+        grid_map, (3.0, 15.0), (25.0, 15.0), jax.random.key(0),
+        cfg(n_nodes=200), radius=0.3,
+    )
+    assert not bool(res.success)
+    assert int(res.status) & Status.NO_PATH
+    assert res.waypoints().shape == (0, 2)
+    assert not np.isfinite(float(res.length))
+
+
+def test_invalid_problem_in_batch_is_flagged_alone(room):
+    grid_map, _ = room
+    starts = [START, (15.25, 15.0), START, (-3.0, 4.0)]  # wall, off-map
+    goals = [GOAL, GOAL, START, GOAL]  # third: goal equals start
+    keys = jax.random.split(jax.random.key(1), 4)
+    res = plan_batch(grid_map, starts, goals, keys, cfg(), radius=RADIUS)
+    status = np.asarray(res.status)
+    assert bool(res.success[0]) and status[0] == 0
+    assert status[1] & Status.INVALID_START
+    assert status[2] & Status.INVALID_GOAL
+    assert status[3] & Status.INVALID_START
+    assert not np.asarray(res.success[1:]).any()
+    assert res.waypoints(1).shape == (0, 2)
+    assert "start is off the map" in jaxprm.describe(status[1])[0]
+
+
+def test_flags_path_and_knn_overflow(room):
+    grid_map, _ = room
+    res = plan(
+        grid_map, START, GOAL, jax.random.key(0), cfg(path_capacity=2),
+        radius=RADIUS,
+    )
+    assert not bool(res.success)
+    assert int(res.status) & Status.PATH_OVERFLOW
+    grid = plan(
+        grid_map, START, GOAL, jax.random.key(0),
+        cfg(neighbor_search="grid", cell_capacity=2, grid_levels=1),
+        radius=RADIUS,
+    )
+    assert int(grid.status) & Status.KNN_OVERFLOW
+
+
+def test_grid_neighbours_give_the_same_plan_when_exact(room):
+    grid_map, _ = room
+    dense = plan(grid_map, START, GOAL, jax.random.key(5), cfg(),
+                 radius=RADIUS)
+    grid = plan(
+        grid_map, START, GOAL, jax.random.key(5),
+        cfg(neighbor_search="grid", grid_levels=3, cell_capacity=128),
+        radius=RADIUS,
+        cell_size=5.0,
+    )
+    assert not int(grid.status) & Status.KNN_OVERFLOW
+    assert np.array_equal(dense.waypoints(), grid.waypoints())
+
+
+def test_heuristics_and_weighted_astar(room):
+    grid_map, _ = room
+    key = jax.random.key(2)
+    base = plan(grid_map, START, GOAL, key, cfg(), radius=RADIUS)
+    manhattan = plan(
+        grid_map, START, GOAL, key, cfg(heuristic="manhattan"), radius=RADIUS
+    )
+    assert bool(manhattan.success)
+    weighted = plan(grid_map, START, GOAL, key, cfg(), radius=RADIUS, eta=2.0)
+    assert float(weighted.cost) <= 2.0 * float(base.cost) + 1e-3
+    # The clearance potential only raises costs.
+    pot = plan(grid_map, START, GOAL, key, cfg(), radius=RADIUS, mu=1.0)
+    assert float(pot.cost) >= float(base.cost) - 1e-4
+
+
+BAD_PLAN_INPUTS = [
+    (dict(start=(-1.0, 2.0)), "start=.*off the map"),
+    (dict(start=(15.25, 15.0)), "start=.*inside an obstacle"),
+    (dict(start=(14.75, 15.0), radius=0.5), "start=.*within the radius"),
+    (dict(goal=START), "start equals goal"),
+    (dict(goal=(np.nan, 3.0)), "goal=.*finite"),
+    (dict(k=0), "k=0 must be >= 1"),
+    (dict(k=9), "k=9 must be <= 8"),
+    (dict(radius=-0.1), "radius=-0.1 must be >= 0"),
+    (dict(radius=float("nan")), "radius=nan must be finite"),
+    (dict(eta=0.5), "eta=0.5 must be >= 1"),
+    (dict(mu=-1.0), "mu=-1.0 must be >= 0"),
+]
+
+
+@pytest.mark.parametrize("change, message", BAD_PLAN_INPUTS)
+def test_bad_plan_inputs_raise(room, change, message):
+    grid_map, _ = room
+    kwargs = dict(start=START, goal=GOAL, radius=RADIUS)
+    kwargs.update(change)
+    start, goal = kwargs.pop("start"), kwargs.pop("goal")
+    with pytest.raises(ValueError, match=message):
+        plan(grid_map, start, goal, jax.random.key(0), cfg(), **kwargs)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(n_nodes=1), "n_nodes=1 must be >= 2"),
+        (dict(k_max=0), "k_max=0 must be >= 1"),
+        (dict(n_nodes=8, k_max=8), "k_max=8 must be < n_nodes=8"),
+        (dict(method="rrt"), "method='rrt' must be one of"),
+        (dict(heuristic="l3"), "heuristic='l3'"),
+        (dict(path_capacity=1), "path_capacity=1 must be >= 2"),
+        (dict(n_nodes=10.5), "n_nodes=10.5 must be an int"),
+    ],
+)
+def test_bad_config_raises(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        PlannerConfig(**kwargs)
+
+
+def test_batch_shape_errors(room):
+    grid_map, _ = room
+    keys = jax.random.split(jax.random.key(0), 2)
+    with pytest.raises(ValueError, match="goals shape"):
+        plan_batch(grid_map, [START] * 2, [GOAL] * 3, keys, cfg())
+    with pytest.raises(ValueError, match="keys must"):
+        plan_batch(grid_map, [START] * 3, [GOAL] * 3, keys, cfg())
+    with pytest.raises(ValueError, match=r"radius must be a scalar or"):
+        plan_batch(grid_map, [START] * 2, [GOAL] * 2, keys, cfg(),
+                   radius=[0.1, 0.2, 0.3])
+    with pytest.raises(ValueError, match="3 maps given for 2 problems"):
+        plan_batch([grid_map] * 3, [START] * 2, [GOAL] * 2, keys, cfg())
+
+
+def test_uint32_keys_and_lists_of_maps(room):
+    grid_map, _ = room
+    small, _ = room_map(h=30, w=60, res=0.5)
+    raw_keys = jax.random.key_data(jax.random.split(jax.random.key(0), 2))
+    res = plan_batch(
+        [grid_map, small], [START] * 2, [GOAL, (27.0, 12.0)], raw_keys, cfg(),
+        radius=RADIUS,
+    )
+    assert np.asarray(res.success).all()
+    assert len(res) == 2

@@ -1,0 +1,456 @@
+"""Tests for sweeps, scenarios and reports: kill -9 and resume, the paper's
+trimmed statistics, .scen parsing, corrupted files and sweep YAML files.
+
+The sweeps run in subprocesses sharing one persistent compilation cache, so
+the planner (one tiny configuration) is compiled once for the whole file.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from jaxprm import report, sweep
+from jaxprm.map_files import save_movingai_map, save_ros_map
+from jaxprm.maps import GridMap
+from jaxprm.scenarios import load_scenarios, scenario_problem
+
+SEEDS = 6
+CHUNK = 3
+N_ROWS = SEEDS * 2  # two radii
+
+
+def _occupancy():
+    occ = np.zeros((24, 32), bool)
+    occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
+    occ[:16, 15] = True  # a wall with a gap at the bottom
+    return occ
+
+
+@pytest.fixture(scope="module")
+def work(tmp_path_factory):
+    root = tmp_path_factory.mktemp("sweep")
+    save_ros_map(
+        _occupancy(),
+        root / "room.yaml",
+        resolution=0.5,
+        reference_start=(3, 20),
+        reference_goal=(28, 3),
+    )
+    return root
+
+
+def _args(work: Path, out: Path) -> list[str]:
+    return [
+        "--map",
+        str(work / "room.yaml"),
+        "--methods",
+        "prm",
+        "--nodes",
+        "64",
+        "--k",
+        "6",
+        "--seeds",
+        str(SEEDS),
+        "--radius",
+        "0.3",
+        "0.5",
+        "--chunk-size",
+        str(CHUNK),
+        "--compile-cache",
+        str(work / "jax-cache"),
+        "--no-progress",
+        "--out",
+        str(out),
+    ]
+
+
+def _env():
+    env = dict(os.environ)
+    env.setdefault("JAX_PLATFORMS", "cpu")
+    return env
+
+
+def _sweep(args, script=None, **kw):
+    cmd = [sys.executable]
+    cmd += [str(script)] if script else ["-m", "jaxprm.sweep"]
+    return subprocess.run(
+        cmd + args, env=_env(), capture_output=True, text=True, **kw
+    )
+
+
+@pytest.fixture(scope="module")
+def full_run(work):
+    """An uninterrupted sweep (it also fills the compilation cache)."""
+    out = work / "full"
+    proc = _sweep(_args(work, out), timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    return out / sweep.RESULTS_NAME
+
+
+def _compared(row):
+    return {k: v for k, v in row.items() if k not in sweep.RUN_COLUMNS}
+
+
+def test_kill_and_resume_equals_uninterrupted(work, full_run, tmp_path):
+    _, full = sweep.read_results(full_run)
+    assert len(full) == N_ROWS
+    assert all(r["compile_s"] for r in full)
+
+    # A sweep slowed down after every batched call, killed with SIGKILL as
+    # soon as its first chunk is on disk.
+    slow = tmp_path / "slow_sweep.py"
+    slow.write_text(
+        textwrap.dedent(
+            """
+            import sys, time
+            import jaxprm.sweep as sw
+            _plan = sw.plan_batch
+            def slow(*args, **kwargs):
+                result = _plan(*args, **kwargs)
+                time.sleep(0.5)
+                return result
+            sw.plan_batch = slow
+            sys.exit(sw.main(sys.argv[1:]))
+            """
+        )
+    )
+    out = tmp_path / "resumed"
+    csv_path = out / sweep.RESULTS_NAME
+    cmd = [sys.executable, str(slow), *_args(work, out)]
+    proc = subprocess.Popen(
+        cmd, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and proc.poll() is None:
+            if csv_path.exists() and len(sweep.read_results(csv_path)[1]):
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, proc.communicate()[1].decode()
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.kill()
+        proc.communicate()
+    _, partial = sweep.read_results(csv_path)  # whole rows, no tears
+    assert 0 < len(partial) < N_ROWS
+    assert len(partial) % CHUNK == 0
+
+    resumed = _sweep(_args(work, out), timeout=300)
+    assert resumed.returncode == 0, resumed.stderr
+    _, rows = sweep.read_results(csv_path)
+    ids = [r["row_id"] for r in rows]
+    assert len(ids) == len(set(ids)) == N_ROWS
+    # Finished rows were kept, not recomputed.
+    by_id = {r["row_id"]: r for r in rows}
+    for r in partial:
+        assert by_id[r["row_id"]] == r
+    # Everything but the run columns equals the uninterrupted sweep.
+    full_by_id = {r["row_id"]: _compared(r) for r in full}
+    assert {i: _compared(r) for i, r in by_id.items()} == full_by_id
+    for i in ids:
+        assert (out / sweep.PATHS_DIR / f"{i}.npy").is_file()
+    assert sum(r["success"] == "1" for r in rows) >= N_ROWS // 2
+
+    # A third run has nothing left to do (and so compiles nothing).
+    assert sweep.main(_args(work, out)) == 0
+    assert sweep.read_results(csv_path)[1] == rows
+
+
+def test_merge_and_report(full_run, tmp_path):
+    _, rows = sweep.read_results(full_run)
+    copy = tmp_path / "shard" / "results.csv"
+    copy.parent.mkdir()
+    shutil.copyfile(full_run, copy)
+    merged = report.merge_results(
+        [full_run, copy], out=tmp_path / "m" / "results.csv"
+    )
+    assert [r["row_id"] for r in merged] == [r["row_id"] for r in rows]
+    assert len(list((tmp_path / "m" / "paths").glob("*.npy"))) == N_ROWS
+
+    text = copy.read_text().splitlines()
+    header = text[0].split(",")
+    fields = text[1].split(",")
+    fields[header.index("length")] = "1.5"
+    copy.write_text("\n".join([text[0], ",".join(fields), *text[2:]]) + "\n")
+    with pytest.raises(ValueError, match="differs between.*length"):
+        report.merge_results([full_run, copy])
+
+    written = report.write_report(full_run, tmp_path / "report")
+    names = {p.name for p in written}
+    # One Fig. 3 grid per series (here: method and radius).
+    assert {
+        "table.md",
+        "fig3_room_prm_radius_0.3.png",
+        "fig3_room_prm_radius_0.5.png",
+        "length_vs_nodes_room.png",
+        "time_vs_nodes_room.png",
+        "smoothness_vs_k_room.png",
+        "explored_vs_k_room.png",
+    } == names
+    table = (tmp_path / "report" / "table.md").read_text()
+    assert "| method | radius (m) | N | k |" in table
+    assert all(p.stat().st_size > 0 for p in written)
+
+
+def test_scenario_sweep_reports_optimal_ratio(work, full_run, tmp_path):
+    # Same map shape and configuration as full_run: the cache serves it.
+    save_movingai_map(_occupancy(), tmp_path / "room.map")
+    (tmp_path / "room.map.scen").write_text(
+        "version 1\n"
+        "0\troom.map\t32\t24\t3\t20\t28\t3\t31.0416\n"
+        "0\troom.map\t32\t24\t28\t3\t3\t20\t31.0416\n"
+    )
+    out = tmp_path / "scen"
+    args = _args(work, out)
+    args = args[2:]  # no --map: the scenario file names it
+    args += ["--scen", str(tmp_path / "room.map.scen"), "--seeds", "3"]
+    args[args.index("--radius") + 1 : args.index("--radius") + 3] = ["0.3"]
+    proc = _sweep(args, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    _, rows = sweep.read_results(out / sweep.RESULTS_NAME)
+    assert len(rows) == 6
+    assert {r["problem"] for r in rows} == {
+        "scen:room.map.scen:2",
+        "scen:room.map.scen:3",
+    }
+    r = rows[0]
+    assert (r["start_x"], r["start_y"]) == ("3.5", "3.5")
+    assert (r["goal_x"], r["goal_y"]) == ("28.5", "20.5")
+    assert r["optimal_length"] == "31.0416"
+    ok = [r for r in rows if r["success"] == "1"]
+    assert ok
+    for r in ok:
+        ratio = float(r["length"]) / float(r["optimal_length"])
+        assert float(r["length_ratio"]) == pytest.approx(ratio, rel=1e-6)
+    assert "length / optimal" in report.summary_table(rows)
+
+
+def test_trimmed_stats_and_table_by_hand():
+    assert report.trimmed_stats([3.0, 1.0, 2.0, 10.0]) == (
+        2.5,
+        math.sqrt(0.5),
+    )
+    mean, std = report.trimmed_stats([1.0, 2.0, 3.0])
+    assert mean == 2.0 and math.isnan(std)
+    assert report.trimmed_stats([5.0, 7.0]) == (6.0, math.sqrt(2.0))
+    assert all(math.isnan(v) for v in report.trimmed_stats([]))
+
+    def row(method, n, k, ok, length, raw, t, smooth, explored):
+        return {
+            "method": method,
+            "n_nodes": str(n),
+            "k": str(k),
+            "success": "1" if ok else "0",
+            "length": repr(length),
+            "raw_length": repr(raw),
+            "time_per_plan_s": repr(t),
+            "smoothness": repr(smooth),
+            "explored_nodes": str(explored),
+            "radius": "0.5",
+        }
+
+    rows = [
+        row("astar-prm", 100, 5, True, 20.0, 25.0, 0.002, 1.0, 50),
+        row("prm", 64, 6, True, 10.0, 11.0, 0.001, 0.5, 100),
+        row("prm", 64, 6, True, 12.0, 13.0, 0.001, 0.7, 110),
+        row("prm", 64, 6, True, 14.0, 15.0, 0.001, 0.9, 120),
+        row("prm", 64, 6, True, 40.0, 41.0, 0.001, 3.0, 200),
+        row("astar-prm", 100, 5, False, math.inf, math.inf, 0.004, 0.0, 90),
+        row("astar-prm", 100, 5, True, 22.0, 27.0, 0.003, 2.0, 70),
+    ]
+    expected = (
+        "| method | N | k | plans | success | length (m) | raw length (m) "
+        "| time/plan (ms) | smoothness (deg/m) | explored nodes |\n"
+        "|---|---|---|---|---|---|---|---|---|---|\n"
+        # Three values each: min and max dropped, one left (no std).
+        "| astar-prm | 100 | 5 | 3 | 2/3 (67%) | 21.0 ± 1.4 | 26.0 ± 1.4 "
+        "| 3.00 | 1.500 ± 0.707 | 70 |\n"
+        # Four values each: the middle two kept.
+        "| prm | 64 | 6 | 4 | 4/4 (100%) | 13.0 ± 1.4 | 14.0 ± 1.4 "
+        "| 1.00 ± 0.00 | 0.800 ± 0.141 | 115 ± 7 |\n"
+    )
+    assert report.summary_table(rows) == expected
+    # A second radius splits the rows and gets a column.
+    rows.append(row("prm", 64, 6, True, 9.0, 9.0, 0.001, 0.1, 10))
+    rows[-1]["radius"] = "0.3"
+    table = report.summary_table(rows).splitlines()
+    assert table[0].startswith("| method | radius (m) | N | k |")
+    assert table[2].startswith("| astar-prm | 0.5 | 100 | 5 | 3 |")
+    assert table[3].startswith("| prm | 0.3 | 64 | 6 | 1 | 1/1 (100%) |")
+    assert table[4].startswith("| prm | 0.5 | 64 | 6 | 4 | 4/4 (100%) |")
+
+
+SCEN = (
+    "version 1\n"
+    "0\tmaps/room.map\t32\t24\t3\t20\t28\t3\t31.04163055\n"
+    "\n"
+    "3 room.map 32 24 28 3 3 20 31.04163055\n"
+)
+
+
+def test_scenarios_parse_and_convert(tmp_path):
+    path = tmp_path / "room.map.scen"
+    path.write_text(SCEN)
+    scs = load_scenarios(path)
+    assert len(scs) == 2
+    a, b = scs
+    assert (a.bucket, a.map_name, a.width, a.height) == (
+        0,
+        "maps/room.map",
+        32,
+        24,
+    )
+    assert a.start_px == (3, 20) and a.goal_px == (28, 3)
+    assert a.optimal_length == pytest.approx(31.04163055)
+    assert (b.bucket, b.map_name, b.start_px, b.line) == (
+        3,
+        "room.map",
+        (28, 3),
+        4,
+    )
+    gm = GridMap.from_occupancy(_occupancy(), 0.5, (1.0, 2.0))
+    start, goal, optimal = scenario_problem(a, gm)
+    # Cell centres: x = x0 + (col + 0.5) res, y = y0 + (H - row - 0.5) res.
+    np.testing.assert_array_equal(start, [1.0 + 3.5 * 0.5, 2.0 + 3.5 * 0.5])
+    np.testing.assert_array_equal(goal, [1.0 + 28.5 * 0.5, 2.0 + 20.5 * 0.5])
+    assert optimal == pytest.approx(31.04163055 * 0.5)
+    small = GridMap.from_occupancy(np.zeros((5, 5), bool))
+    with pytest.raises(ValueError, match="32 x 24 map, but the map is 5 x 5"):
+        scenario_problem(a, small)
+
+    bad_lines = {
+        "0\troom.map\t32\t24\t3\t20\t28\t3\n": "expected 9 fields",
+        "0\troom.map\t32\t24\t3\t2x\t28\t3\t1\n": "start y must be",
+        "0\troom.map\t32\t24\t32\t20\t28\t3\t1\n": "outside the 32 x 24",
+        "0\troom.map\t32\t24\t3\t20\t28\t3\tnan\n": "optimal length",
+    }
+    for line, problem in bad_lines.items():
+        path.write_text(
+            "version 1\n0\troom.map\t32\t24\t1\t1\t2\t2\t1\n" + line
+        )
+        with pytest.raises(
+            ValueError, match=re.escape(f"{path}:3") + ".*" + problem
+        ):
+            load_scenarios(path)
+    path.write_text("0\troom.map\t32\t24\t1\t1\t2\t2\t1\n")
+    with pytest.raises(ValueError, match=re.escape(f"{path}:1") + ".*version"):
+        load_scenarios(path)
+    path.write_text("version 2\n")
+    with pytest.raises(ValueError, match="unsupported scenario version"):
+        load_scenarios(path)
+    with pytest.raises(FileNotFoundError):
+        load_scenarios(tmp_path / "missing.scen")
+
+
+def test_corrupted_results_are_reported(work, full_run, tmp_path, capsys):
+    good = full_run.read_text()
+    lines = good.splitlines(keepends=True)
+    out = tmp_path / "bad"
+    out.mkdir()
+    target = out / sweep.RESULTS_NAME
+    header = lines[0].rstrip("\n").split(",")
+    seed_col = header.index("seed")
+    edited = lines[1].split(",")
+    edited[seed_col] = "99"
+    corruptions = {
+        "wrong header": "a,b,c\n1,2,3\n",
+        "empty file": "",
+        "incomplete": good[:-5],
+        "fields, the header": lines[0] + lines[1].rstrip("\n") + ",x\n",
+        "repeats the row": lines[0] + lines[1] + lines[1],
+        "row_id does not match": lines[0] + ",".join(edited),
+        "unparseable CSV": lines[0] + '"unterminated,\n',
+    }
+    for problem, text in corruptions.items():
+        target.write_text(text)
+        with pytest.raises(ValueError, match="not a valid results file"):
+            sweep.read_results(target)
+        with pytest.raises(ValueError, match=problem):
+            sweep.read_results(target)
+    # The sweep refuses to touch it, before compiling anything.
+    spec = sweep.SweepSpec(
+        maps=[str(work / "room.yaml")],
+        methods=["prm"],
+        nodes=[64],
+        k=[6],
+        seeds=2,
+        out=str(out),
+    )
+    with pytest.raises(ValueError, match="not a valid results file"):
+        sweep.run_sweep(spec, progress=False)
+    assert target.read_text() == corruptions["unparseable CSV"]
+    args = _args(work, out)
+    assert sweep.main(args) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("jaxprm: error: ") and err.count("\n") == 1
+    assert "not a valid results file" in err
+
+
+def test_yaml_spec_and_errors(work, tmp_path, capsys):
+    good = tmp_path / "sweep.yaml"
+    good.write_text(
+        f"maps: [{work / 'room.yaml'}]\n"
+        "methods: prm\n"
+        "nodes: 64\n"
+        "k: [4, 6]\n"
+        "seeds: [3, 5]\n"
+        "radius: 0.3\n"
+        "corridor_width: [null, 2.0]\n"
+        "options: {k_rule: paper}\n"
+        f"out: {tmp_path / 'out'}\n"
+    )
+    spec = sweep.load_sweep_yaml(good)
+    assert spec.methods == ("prm",) and spec.nodes == (64,)
+    assert spec.seeds == (3, 5) and spec.radius == (0.3,)
+    spec.check()
+    groups = sweep.build_groups(spec)
+    # k_max = k per configuration; default and explicit widths apart.
+    assert [(g.config.k_max, g.default_width) for g in groups] == [
+        (4, True),
+        (4, False),
+        (6, True),
+        (6, False),
+    ]
+    rows = [r for g in groups for r in g.rows]
+    assert len({r["row_id"] for r in rows}) == len(rows) == 8
+    assert {r["options"] for r in rows} == {'{"k_rule":"paper"}'}
+    shared = sweep.SweepSpec(**{**spec.to_dict(), "share_k_compile": True})
+    assert [g.config.k_max for g in sweep.build_groups(shared)] == [6, 6]
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("maps: [a.yaml]\nnodez: 5\nfoo: 1\n")
+    with pytest.raises(
+        ValueError, match=r"unknown key\(s\) \['foo', 'nodez'\]"
+    ):
+        sweep.load_sweep_yaml(bad)
+    bad.write_text("- not\n- a mapping\n")
+    with pytest.raises(ValueError, match="must be a mapping"):
+        sweep.load_sweep_yaml(bad)
+    bad.write_text("nodes: [64, x]\n")
+    with pytest.raises(ValueError, match="nodes"):
+        sweep.load_sweep_yaml(bad)
+
+    wrong = sweep.SweepSpec(**{**spec.to_dict(), "methods": ["rrt"]})
+    with pytest.raises(ValueError, match="valid methods: \\['astar-prm'"):
+        wrong.check()
+    opt = sweep.SweepSpec(**{**spec.to_dict(), "options": {"n_nodes": 3}})
+    with pytest.raises(ValueError, match="reserved options \\['n_nodes'\\]"):
+        opt.check()
+
+    assert sweep.main(["--config", str(bad), "--no-progress"]) == 2
+    assert sweep.main(["--config", str(good), "--methods", "rrt"]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 2 and all(e.startswith("jaxprm: error: ") for e in err)
+    assert "valid methods" in err[1]
