@@ -171,6 +171,24 @@ def baseline_problem(spec: dict):
     return data, z["start"], z["goal"]
 
 
+def scaling_path_capacity(n: int) -> int:
+    """Path capacity P for the scaling runs: the default 128, raised with N.
+
+    A roadmap path has about (path length / edge length) ~ sqrt(N) nodes;
+    at N >= 1e4 it no longer fits 128 (PATH_OVERFLOW, no success), so P
+    grows as the next power of two above 4 sqrt(N).
+    """
+    if n <= 3000:
+        return 128
+    return max(128, 1 << math.ceil(math.log2(4.0 * math.sqrt(n))))
+
+
+def status_text(res: dict, plans: int) -> str:
+    """'count/plans reason; ...' of a jaxprm worker's status bits."""
+    counts = res.get("status_counts") or {}
+    return "; ".join(f"{n}/{plans} {text}" for text, n in counts.items())
+
+
 def geo_note(geo: dict) -> str:
     if geo.get("cached"):
         return "cached"
@@ -231,8 +249,14 @@ def worker_jaxprm(spec: dict) -> dict:
     grid_map = load_map(spec["map"])
     jax.block_until_ready(grid_map)
     load_s = time.perf_counter() - t0
+    extra = {}
+    if spec.get("path_capacity"):
+        extra["path_capacity"] = spec["path_capacity"]
     config = PlannerConfig(
-        n_nodes=spec["n_nodes"], k_max=spec["k"], method=spec["method"]
+        n_nodes=spec["n_nodes"],
+        k_max=spec["k"],
+        method=spec["method"],
+        **extra,
     )
     batch = spec["batch"]
     starts = np.tile(start, (batch, 1))
@@ -280,8 +304,16 @@ def worker_jaxprm(spec: dict) -> dict:
         runs.append(dt)
         record(result)
     run_s = statistics.median(runs)
+    from jaxprm.planner import describe
+
+    reasons = {}
+    for st in per_plan["status"]:
+        for text in describe(st):
+            reasons[text] = reasons.get(text, 0) + 1
     return dict(
         kind="jaxprm",
+        status_counts=reasons,
+        path_capacity=config.path_capacity,
         method=spec["method"],
         n_nodes=spec["n_nodes"],
         k=spec["k"],
@@ -379,6 +411,12 @@ def worker_numpy(spec: dict) -> dict:
     )
 
 
+def _ompl_points(path) -> np.ndarray:
+    """[n, 2] waypoints of an OMPL PathGeometric."""
+    states = [path.getState(i) for i in range(path.getStateCount())]
+    return np.array([[st[0], st[1]] for st in states], np.float64)
+
+
 def worker_ompl(spec: dict) -> dict:
     """OMPL's PRM: grow the roadmap to N milestones, solve, simplify."""
     try:
@@ -443,27 +481,13 @@ def worker_ompl(spec: dict) -> dict:
         t2 = time.perf_counter()
         ok = bool(ss.haveExactSolutionPath())
         raw = simp = np.zeros((0, 2))
-        t3 = t2
+        simplify_s = 0.0
         if ok:
-            path = ss.getSolutionPath()
-            raw = np.array(
-                [
-                    [path.getState(i)[0], path.getState(i)[1]]
-                    for i in range(path.getStateCount())
-                ]
-            )
+            raw = _ompl_points(ss.getSolutionPath())
             t3 = time.perf_counter()
             ss.simplifySolution()
-            t3 = time.perf_counter() - t3
-            path = ss.getSolutionPath()
-            simp = np.array(
-                [
-                    [path.getState(i)[0], path.getState(i)[1]]
-                    for i in range(path.getStateCount())
-                ]
-            )
-        else:
-            t3 = 0.0
+            simplify_s = time.perf_counter() - t3
+            simp = _ompl_points(ss.getSolutionPath())
 
         def certified(pts):
             if len(pts) < 2:
@@ -476,7 +500,7 @@ def worker_ompl(spec: dict) -> dict:
             dict(
                 grow_s=t1 - t0,
                 solve_s=t2 - t1,
-                simplify_s=t3,
+                simplify_s=simplify_s,
                 wall_s=t2 - t0,
                 status=str(status),
                 success=ok,
@@ -989,16 +1013,20 @@ def render_markdown(report: dict) -> str:
         "",
         "## Scaling with N (one roadmap, batch 1)",
         "",
-        "| system | N | first call (s) | run (s, median) | peak RSS (MiB) | "
-        "success | valid nodes | sweeps | length / L* |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "`PlannerConfig(n_nodes=N, k_max=10, method=...)` with path_capacity "
+        "raised above N = 3000 (P column; the default 128 overflows there). "
+        "Run = median of 3 calls after the first.",
+        "",
+        "| system | N | P | first call (s) | run (s, median) | peak RSS (MiB) "
+        "| success | valid nodes | sweeps | length / L* |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in report["rows"]:
         if r["section"] != "scaling":
             continue
         if r.get("error"):
             lines.append(
-                f"| {r['system']} | {r['n_nodes']} | failed: "
+                f"| {r['system']} | {r['n_nodes']} | | failed: "
                 f"{r['error'][:60]!r} |  |  |  |  |  |  |"
             )
             continue
@@ -1008,6 +1036,7 @@ def render_markdown(report: dict) -> str:
                 [
                     r["system"],
                     str(r["n_nodes"]),
+                    _fmt(r.get("path_capacity")),
                     _fmt(r.get("first_call_s")),
                     _fmt(r.get("run_s_median")),
                     _fmt(r.get("peak_rss_mib")),
@@ -1019,6 +1048,17 @@ def render_markdown(report: dict) -> str:
             )
             + " |"
         )
+    flagged = [
+        f"- {r['system']} "
+        + (f"N = {r['n_nodes']}" if r["section"] == "scaling" else "")
+        + (f"batch {r['batch']}" if r["section"] == "batch" else "")
+        + f": {r['status']}"
+        for r in report["rows"]
+        if r.get("status")
+    ]
+    if flagged:
+        lines += ["", "Status flags of jaxprm plans (count / plans):", ""]
+        lines += flagged
     growth = report.get("growth", {})
     if growth:
         lines += [""]
@@ -1042,7 +1082,16 @@ def render_markdown(report: dict) -> str:
                 f"| {st['stage']} | {_fmt(st['ms_per_call'])} | "
                 f"{_fmt(st['ms_per_plan'])} | {100 * st['share']:.0f}% |"
             )
-        lines.append(f"| sum | | {_fmt(prof['total_ms_per_plan'])} | 100% |")
+        lines.append(
+            f"| sum of the stages | | {_fmt(prof['total_ms_per_plan'])} | "
+            "100% |"
+        )
+        if prof.get("whole_ms_per_plan"):
+            share = prof["whole_ms_per_plan"] / prof["total_ms_per_plan"]
+            lines.append(
+                "| whole `plan_batch` (same process and keys) | | "
+                f"{_fmt(prof['whole_ms_per_plan'])} | {100 * share:.0f}% |"
+            )
         if report.get("numpy_stages"):
             lines += [
                 "",
@@ -1202,6 +1251,7 @@ def main(argv=None) -> None:
         min_seconds = 0.0
     rows, quality, notes = [], [], []
     baselines = {}
+    numpy_stages = None
     ompl_installed = False
 
     # Baselines first.
@@ -1330,6 +1380,7 @@ def main(argv=None) -> None:
                     plans_per_s=res["plans_per_s"],
                     peak_rss_mib=res["peak_rss_mib"],
                     success_rate=float(np.mean(pp["success"])),
+                    status=status_text(res, len(pp["success"])),
                     import_s=res["import_s"],
                     map_load_s=res["map_load_s"],
                 )
@@ -1369,6 +1420,7 @@ def main(argv=None) -> None:
                         batch=1,
                         min_runs=3,
                         min_seconds=0.0,
+                        path_capacity=scaling_path_capacity(n),
                     ),
                     log,
                 )
@@ -1398,6 +1450,8 @@ def main(argv=None) -> None:
                     valid_nodes=median(pp["valid_nodes"]),
                     sweeps=median(pp["sweeps"]),
                     length_ratio=median(lengths),
+                    status=status_text(res, len(ok)),
+                    path_capacity=res["path_capacity"],
                 )
             )
             log(
@@ -1495,7 +1549,7 @@ def main(argv=None) -> None:
         quality=quality,
         growth=growth,
         profile=profile,
-        numpy_stages=locals().get("numpy_stages"),
+        numpy_stages=numpy_stages,
         targets=targets,
         per_plan={
             f"{m}/{b}": r["per_plan"] for (m, b), r in batch_results.items()

@@ -177,7 +177,15 @@ def main() -> None:
     parser.add_argument("--waypoints", type=int, default=128)
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--runs", type=int, default=5)
-    parser.add_argument("--radius", type=float, default=0.5)
+    parser.add_argument(
+        "--radius", type=float, default=0.5, help="certification radius, m"
+    )
+    parser.add_argument(
+        "--smooth-radius",
+        type=float,
+        default=0.0,
+        help="radius passed to smooth_path (its default), m",
+    )
     args = parser.parse_args()
 
     grid_map, map_name = warehouse_map()
@@ -189,7 +197,7 @@ def main() -> None:
     run = jax.jit(
         jax.vmap(lambda q, m, r: smooth(q, m, radius=r), (0, None, None))
     )
-    radius = jnp.float32(args.radius)
+    radius = jnp.float32(args.smooth_radius)
     t0 = time.perf_counter()
     compiled = run.lower(waypoints, grid_map, radius).compile()
     compile_s = time.perf_counter() - t0
@@ -198,6 +206,7 @@ def main() -> None:
         t0 = time.perf_counter()
         result = jax.block_until_ready(compiled(waypoints, grid_map, radius))
         times.append(time.perf_counter() - t0)
+    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
 
     m = waypoints.shape[1]
     full = jnp.full((args.paths,), m, jnp.int32)
@@ -207,8 +216,9 @@ def main() -> None:
     after = metrics(grid_map, result.waypoints, full)
 
     print(
-        f"machine: {platform.machine()} {os.cpu_count()} CPU cores, "
-        f"jax {jax.__version__} on {jax.devices()[0].platform}"
+        f"machine: {platform.machine()}, {os.cpu_count()} CPU cores, "
+        f"jax {jax.__version__} on {jax.devices()[0].platform}, "
+        f"load average {load}"
     )
     print(
         f"map: {map_name} {grid_map.shape}, resolution "
@@ -216,7 +226,8 @@ def main() -> None:
     )
     print(
         f"batch: {args.paths} paths x {m} waypoints x {args.steps} adam "
-        f"steps, radius {args.radius} m"
+        f"steps; paths certified at radius {args.radius} m, smoothed with "
+        f"radius {args.smooth_radius} m and the default weights"
     )
     print(f"compile: {compile_s:.2f} s")
     print(
@@ -237,7 +248,7 @@ def main() -> None:
             f"{name:>17}: length {float(v.length.mean()):7.1f} m, "
             f"smoothness {float(v.smoothness.mean()):6.3f} deg/m, "
             f"max curvature {float(v.max_curvature.mean()):6.3f} 1/m "
-            f"(median {float(jnp.median(v.max_curvature)):.3f}), "
+            f"(< 0.3: {int(v.curvature_ok.sum())}/{args.paths}), "
             f"min clearance {float(v.min_clearance.mean()):5.2f} m "
             f"(worst {float(v.min_clearance.min()):5.2f}, "
             f">= 0.5 m: {int(v.clearance_ok.sum())}/{args.paths})"

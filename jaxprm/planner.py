@@ -162,7 +162,7 @@ class PlannerConfig:
         if self.grid_table is not None:
             return self.grid_table
         per_bucket = max(self.cell_capacity / 3.0, 1.0)
-        return max(3, math.ceil(math.sqrt(4.0 * self.n_nodes / per_bucket)))
+        return max(16, math.ceil(math.sqrt(4.0 * self.n_nodes / per_bucket)))
 
 
 def _is_int(value) -> bool:

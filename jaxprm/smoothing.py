@@ -46,8 +46,8 @@ polyline of M waypoints q_0..q_{M-1} (world metres):
   interior vertices as sum_i (theta_i / l_i)^2 * l_i = sum_i theta_i^2 / l_i,
   with theta_i the signed turning angle at q_i (atan2 of the cross and dot
   products of the adjacent segments) and l_i the mean of their lengths (the
-  arc length attributed to q_i). A turn next to a zero-length segment
-  (no heading) counts as 0.
+  arc length attributed to q_i). A turn next to a segment no longer than
+  `metrics.MIN_SEGMENT_M` (1e-6 m: no heading) counts as 0.
 
 Coincident waypoints, points on or inside obstacles and points off the map
 give finite values and gradients. The cost is differentiable in the
@@ -82,8 +82,10 @@ from .metrics import MIN_SEGMENT_M
 DEFAULT_TEMPERATURE = 0.1
 # Softness s (metres) of the clearance hinge d_eff.
 DEFAULT_SOFTNESS = 0.25
-# Adam step size, metres per step (see DEFAULT_WEIGHTS).
-DEFAULT_LEARNING_RATE = 0.05
+# Adam step size, metres per step: a tenth of a cell on 1 m maps, so 200
+# steps can move a waypoint 20 m (0.02 leaves the warehouse paths 5 m
+# longer after 200 steps, 0.2 gains 1 m more; see DEFAULT_WEIGHTS).
+DEFAULT_LEARNING_RATE = 0.1
 
 
 class SmoothingWeights(NamedTuple):
@@ -101,7 +103,7 @@ class SmoothingWeights(NamedTuple):
 
 # Chosen on maps/warehouse.yaml (897 x 550, 1 m cells) with 64 certified
 # shortcut PRM paths of about 520 m resampled to 128 waypoints and 200 adam
-# steps of 0.05 m (experiments/bench_smoothing.py). w1 = 1 puts the cost in
+# steps of 0.1 m (experiments/bench_smoothing.py). w1 = 1 puts the cost in
 # metres of path. At a corner hugging an obstacle the length term pulls
 # with about 2 sin(theta / 2) <= 2 per corner; the safety term pushes back
 # with w2 / d_eff^2, shared by the few corners that tie for the maximum,
@@ -109,12 +111,13 @@ class SmoothingWeights(NamedTuple):
 # true clearance of about 1 m with probes 2 m apart. w3 = 4 m^2 / rad^2
 # makes a 90 degree turn taken at one waypoint (4 m spacing) cost about
 # 2.5 m, so the optimiser spreads turns over several waypoints. Measured
-# there with radius 0: length -2.9 % (519.7 -> 504.7 m), smoothness
-# 0.63 -> 0.50 deg/m, max curvature 0.31 -> 0.13 1/m (paper bound 0.3 met
-# by 61 of 64 paths, was 36), min clearance 1.01 -> 1.40 m on average and
-# >= 0.5 m on all 64 paths (5 of the resampled inputs touched obstacles).
-# With w2 = 8, 14 paths end below 0.5 m; w2 = 24 adds 0.18 m of mean
-# clearance for 1 m of length.
+# there with radius 0 against the resampled input (means over the paths):
+# length -3.2 % (519.7 -> 503.3 m), smoothness 0.63 -> 0.48 deg/m, max
+# curvature 0.31 -> 0.13 1/m (the paper's bound of 0.3 met by 63 of 64
+# paths, was 36), min clearance 1.02 -> 1.33 m, and >= 0.5 m on all 64
+# paths (5 resampled inputs touched obstacles). With w2 = 8, 15 paths end below
+# 0.5 m; w2 = 24 adds 0.2 m of clearance for 1 m of length; w3 = 2 or 8
+# moves the max curvature to 0.16 or 0.10 1/m for +-0.5 m of length.
 DEFAULT_WEIGHTS = SmoothingWeights(length=1.0, safety=16.0, curvature=4.0)
 
 
@@ -338,7 +341,7 @@ def smooth_path(
         `resample_path(points, count, M)`.
       grid_map: a single map.
       optimizer: static; default `optax.adam(DEFAULT_LEARNING_RATE)`, with
-        a step of 0.05 m.
+        a step of 0.1 m.
       steps: static number of iterations (>= 0).
       weights: `SmoothingWeights` (traced).
       radius: [] robot radius in metres (traced).
@@ -373,13 +376,13 @@ def smooth_path(
     # Never accept a non-finite update: the state would stay non-finite.
     tx = optax.apply_if_finite(optimizer, max_consecutive_errors=steps + 1)
 
-    def pin(q):
-        return q.at[0].set(start).at[-1].set(goal)
-
     dtype = jnp.result_type(waypoints, grid_map.sdf, jnp.float32)
     waypoints = jnp.asarray(waypoints, dtype)
     table = _corner_table(grid_map, dtype)
     start, goal = waypoints[0], waypoints[-1]
+
+    def pin(q):
+        return q.at[0].set(start).at[-1].set(goal)
 
     def field(xy):
         return _field_from_table(grid_map, table, xy)

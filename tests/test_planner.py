@@ -175,9 +175,10 @@ def test_grid_neighbours_give_the_same_plan_when_exact(room):
                  radius=RADIUS)
     grid = plan(
         grid_map, START, GOAL, jax.random.key(5),
-        cfg(neighbor_search="grid", grid_levels=3, cell_capacity=128),
+        cfg(neighbor_search="grid", grid_levels=3, cell_capacity=128,
+            grid_table=30),
         radius=RADIUS,
-        cell_size=5.0,
+        cell_size=4.0,
     )
     assert not int(grid.status) & Status.KNN_OVERFLOW
     assert np.array_equal(dense.waypoints(), grid.waypoints())

@@ -10,13 +10,12 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 import pytest
-from jax.test_util import check_grads
 from oracle import ObstacleOracle
 from scipy.interpolate import BSpline
 from scipy.special import logsumexp
 
 from jaxprm.maps import GridMap, pixel_to_world, sdf_at
-from jaxprm.metrics import path_length, path_metrics
+from jaxprm.metrics import max_curvature, path_length
 from jaxprm.smoothing import (
     DEFAULT_SOFTNESS,
     DEFAULT_TEMPERATURE,
@@ -265,27 +264,49 @@ def test_gradients_match_finite_differences_float64():
             m = dataclasses.replace(grid_map, sdf=sdf)
             return trajectory_cost(x, m, w, radius=0.2, lipschitz=lipschitz)
 
-        assert cost(q, weights, grid_map.sdf).dtype == jnp.float64
-        # Jointly in the waypoints, the weights and the field: the check
-        # compares directional derivatives along random directions of all.
-        check_grads(
-            cost,
-            (q, weights, grid_map.sdf),
-            order=1,
-            modes=("rev",),
-            eps=1e-6,
-            atol=1e-6,
-            rtol=1e-5,
-        )
+        sdf = grid_map.sdf
+        assert cost(q, weights, sdf).dtype == jnp.float64
         g_q, g_w, g_sdf = jax.jit(jax.grad(cost, argnums=(0, 1, 2)))(
-            q, weights, grid_map.sdf
+            q, weights, sdf
         )
         assert g_q.dtype == g_sdf.dtype == jnp.float64
         assert all(x.dtype == jnp.float64 for x in g_w)
-        # d cost / d w_i is the i-th term: w1's is the length.
+
+        # Central differences (float64 numpy perturbations, jitted cost).
+        eps = 1e-6
+
+        def central(f, x, direction):
+            return (f(x + eps * direction) - f(x - eps * direction)) / (2 * eps)
+
+        q_np = np.asarray(q)
+        fd_q = np.zeros_like(q_np)
+        for i in np.ndindex(q_np.shape):
+            e = np.zeros_like(q_np)
+            e[i] = 1.0
+            fd_q[i] = central(lambda x: float(cost(x, weights, sdf)), q_np, e)
+        np.testing.assert_allclose(g_q, fd_q, rtol=1e-5, atol=1e-6)
+
+        w_np = np.asarray(weights, np.float64)
+        for i in range(3):
+            e = np.eye(3)[i]
+            fd = central(
+                lambda x: float(cost(q, SmoothingWeights(*x), sdf)), w_np, e
+            )
+            np.testing.assert_allclose(g_w[i], fd, rtol=1e-6, atol=1e-6)
+        # d cost / d w1 is the length.
         np.testing.assert_allclose(
-            g_w.length, np.hypot(*np.diff(np.asarray(q), axis=0).T).sum()
+            g_w.length, np.hypot(*np.diff(q_np, axis=0).T).sum()
         )
+
+        # The field: directional derivatives along random directions.
+        sdf_np = np.asarray(sdf)
+        rng = np.random.default_rng(2)
+        for _ in range(4):
+            v = rng.normal(size=sdf_np.shape)
+            fd = central(lambda x: float(cost(q, weights, x)), sdf_np, v)
+            np.testing.assert_allclose(
+                np.sum(np.asarray(g_sdf) * v), fd, rtol=1e-5, atol=1e-6
+            )
         # The gradient wrt the field is nonzero only at cells the probes
         # read (4 corners of each of the 2M - 1 probes).
         assert 0 < int(jnp.sum(g_sdf != 0)) <= 4 * 13
@@ -321,24 +342,24 @@ def test_smooth_path_detour_gets_shorter_and_stays_free():
     pts = detour_path()
     assert oracle.path_distance(pts) > radius
     q = resample_jit(pts, len(pts), M)
-    out = smooth_jit(q, grid_map, radius, optimizer=ADAM_FAST)
+    # The defaults: DEFAULT_WEIGHTS and adam(DEFAULT_LEARNING_RATE).
+    out = smooth_jit(q, grid_map, radius, DEFAULT_WEIGHTS)
     assert isinstance(out, SmoothResult)
     assert oracle.path_distance(np.asarray(out.waypoints)) > radius
     full = jnp.int32(M)
-    before, after = (
-        metrics_jit(grid_map, q, full),
-        metrics_jit(grid_map, out.waypoints, full),
-    )
-    assert float(after.length) < float(before.length) - 1.0
+    length = jax.jit(path_length)
+    kappa = jax.jit(max_curvature)
+    assert float(length(out.waypoints, full)) < float(length(q, full)) - 1.0
     assert float(out.cost_after) < float(out.cost_before)
+    direct = cost_jit(out.waypoints, grid_map, DEFAULT_WEIGHTS, radius)
+    np.testing.assert_allclose(out.cost_after, direct, rtol=1e-5)
     # Curvature goes down too.
-    assert float(after.max_curvature) < float(before.max_curvature)
+    assert float(kappa(out.waypoints, full)) < float(kappa(q, full))
 
 
-metrics_jit = jax.jit(path_metrics)
-ADAM_FAST = optax.adam(0.1)
 OPTIMIZERS = {
-    "adam": ADAM_FAST,
+    # None: the default, optax.adam(DEFAULT_LEARNING_RATE).
+    "adam": None,
     # Starts far too large (it overshoots), then decays.
     "sgd_schedule": optax.sgd(
         optax.exponential_decay(1.0, transition_steps=5, decay_rate=0.5)
@@ -400,18 +421,8 @@ def test_smooth_path_skips_non_finite_steps():
     grid_map, _ = detour_map()
     q = resample_jit(detour_path(), 5, M)
     nan_weights = SmoothingWeights(1.0, jnp.nan, 0.5)
-    out = smooth_jit(q, grid_map, 0.3, nan_weights, optimizer=ADAM_FAST)
+    out = smooth_jit(q, grid_map, 0.3, nan_weights)
     np.testing.assert_array_equal(np.asarray(out.waypoints), np.asarray(q))
-
-
-def test_smooth_path_default_optimizer_and_weights():
-    grid_map, _ = detour_map()
-    q = resample_jit(detour_path(), 5, M)
-    # smooth_jit passes no optimizer: the default adam.
-    out = smooth_jit(q, grid_map, 0.0, DEFAULT_WEIGHTS)
-    assert float(out.cost_after) < float(out.cost_before)
-    direct = cost_jit(out.waypoints, grid_map, DEFAULT_WEIGHTS)
-    np.testing.assert_allclose(out.cost_after, direct, rtol=1e-5)
 
 
 def test_smooth_path_jit_matches_eager():
