@@ -18,40 +18,68 @@ from .maps import sdf_at as sdf_at
 from .maps import signed_distance_field as signed_distance_field
 from .maps import stack_maps as stack_maps
 from .maps import world_to_pixel as world_to_pixel
+from .metrics import PathMetrics as PathMetrics
+from .metrics import path_metrics as path_metrics
 from .planner import PlannerConfig as PlannerConfig
 from .planner import PlanResult as PlanResult
 from .planner import Status as Status
 from .planner import describe as describe
 from .planner import plan as plan
 from .planner import plan_batch as plan_batch
+from .report import merge_results as merge_results
+from .report import summary_table as summary_table
+from .report import trimmed_stats as trimmed_stats
 from .roadmap import Roadmap as Roadmap
+from .scenarios import load_scenarios as load_scenarios
 from .search import extract_path as extract_path
 from .search import relax as relax
+from .smoothing import SmoothingWeights as SmoothingWeights
+from .smoothing import bspline_path as bspline_path
+from .smoothing import resample_path as resample_path
+from .smoothing import smooth_path as smooth_path
+from .smoothing import trajectory_cost as trajectory_cost
+from .sweep import SweepSpec as SweepSpec
+from .sweep import load_sweep_yaml as load_sweep_yaml
+from .sweep import run_sweep as run_sweep
 
 __version__ = "0.1.0"
 
 __all__ = [
     "GridMap",
+    "PathMetrics",
     "PlanResult",
     "PlannerConfig",
     "Roadmap",
+    "SmoothingWeights",
     "Status",
+    "SweepSpec",
     "__version__",
+    "bspline_path",
     "certify_segments",
     "clearance_lower_bound",
     "describe",
     "extract_path",
     "load_map",
+    "load_scenarios",
+    "load_sweep_yaml",
+    "merge_results",
+    "path_metrics",
     "pixel_to_world",
     "plan",
     "plan_batch",
     "points_free",
     "reference_problem",
     "relax",
+    "resample_path",
+    "run_sweep",
     "save_movingai_map",
     "save_ros_map",
     "sdf_at",
     "signed_distance_field",
+    "smooth_path",
     "stack_maps",
+    "summary_table",
+    "trajectory_cost",
+    "trimmed_stats",
     "world_to_pixel",
 ]

@@ -27,8 +27,9 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 
-from . import metrics, roadmap, search
+from . import metrics, roadmap, search, smoothing
 from .collision import certify_segments
 from .maps import GridMap, stack_maps
 from .sampling import sample_nodes
@@ -37,6 +38,7 @@ METHODS = ("astar-prm", "prm")
 HEURISTICS = ("euclidean", "manhattan")
 K_RULES = ("paper", "half")
 SELECTS = ("free", "paper")
+SMOOTHERS = ("gradient", "bspline", "none")
 NEIGHBOR_SEARCHES = ("auto", "dense", "grid")
 # Below this many nodes the dense N x N neighbour search is the faster one.
 DENSE_LIMIT = 4096
@@ -116,6 +118,14 @@ class PlannerConfig:
       trace_steps, dense_samples, edge_buffer, window: the segment
         certificate (sphere-tracing steps per end, exact samples, exact-stage
         capacity as a fraction of edge slots, exact window half-width).
+      smoothing: path post-processing stage 2 (paper II.C(3).2):
+        "gradient" (default: Eq. 2 minimised with optax), "bspline" (a
+        clamped cubic B-spline through the shortcut path) or "none".
+      num_waypoints: M, waypoints of a smoothed path.
+      smoothing_steps: optimiser steps of the gradient smoother.
+      optimizer: an `optax.GradientTransformation` (default adam with
+        `smoothing.DEFAULT_LEARNING_RATE`); compared by identity, so reuse
+        one object to avoid recompiles.
       keep_roadmap: return the roadmap in the result.
     """
 
@@ -136,6 +146,10 @@ class PlannerConfig:
     dense_samples: int = 32
     edge_buffer: float = 0.25
     window: int = 1
+    smoothing: str = "gradient"
+    num_waypoints: int = 128
+    smoothing_steps: int = 200
+    optimizer: Any = None
     keep_roadmap: bool = False
 
     def __post_init__(self):
@@ -200,6 +214,14 @@ def check_config(config: PlannerConfig) -> None:
         )
     if config.k_rule not in K_RULES:
         raise ValueError(f"k_rule={config.k_rule!r} must be one of {K_RULES}")
+    if config.smoothing not in SMOOTHERS:
+        raise ValueError(
+            f"smoothing={config.smoothing!r} must be one of {SMOOTHERS}"
+        )
+    for name in ("num_waypoints", "smoothing_steps"):
+        value = getattr(config, name)
+        if not _is_int(value) or value < (3 if name == "num_waypoints" else 1):
+            raise ValueError(f"{name}={value!r} is too small or not an int")
     if config.select not in SELECTS:
         raise ValueError(f"select={config.select!r} must be one of {SELECTS}")
     if config.neighbor_search not in NEIGHBOR_SEARCHES:
@@ -259,6 +281,7 @@ class PlanParams(NamedTuple):
     corridor_width: jax.Array  # float32 metres, full corridor width
     score_weight: jax.Array  # float32 >= 0, Eq. 1's 0.5
     cell_size: jax.Array  # float32 metres, finest grid-hash cell side
+    weights: smoothing.SmoothingWeights  # float32 (w1, w2, w3) of Eq. 2
 
 
 class PlanResult(NamedTuple):
@@ -273,6 +296,12 @@ class PlanResult(NamedTuple):
     smoothness: jax.Array  # float32 deg/m of the final path
     raw_smoothness: jax.Array  # float32 deg/m of the roadmap path
     min_clearance: jax.Array  # float32 metres, certified lower bound
+    max_curvature: jax.Array  # float32 1/m of the final path
+    clearance_ok: jax.Array  # bool, min_clearance >= 0.5 m (paper III.A)
+    curvature_ok: jax.Array  # bool, max_curvature < 0.3 1/m (paper III.A)
+    cost_before: jax.Array  # float32, Eq. 2 cost of the shortcut path
+    cost_after: jax.Array  # float32, Eq. 2 cost of the final path
+    smoothed: jax.Array  # bool, the final path is the smoothed one
     explored_nodes: jax.Array  # int32, valid sampled + expanded nodes
     expanded_nodes: jax.Array  # int32, nodes with g + h < C* (A*) / g < C*
     sweeps: jax.Array  # int32, relaxation sweeps
@@ -280,7 +309,7 @@ class PlanResult(NamedTuple):
     valid_edges: jax.Array  # int32 distinct certified undirected edges
     raw_path: jax.Array  # [P, 2] float32 roadmap path, padded
     raw_count: jax.Array  # int32 valid entries of raw_path
-    path: jax.Array  # [P, 2] float32 final path, padded
+    path: jax.Array  # [max(P, M), 2] float32 final path, padded
     path_count: jax.Array  # int32 valid entries of path
     roadmap: Any = None  # `roadmap.Roadmap` when keep_roadmap, else None
 
@@ -370,6 +399,76 @@ def shortcut_path(
     n_out = jnp.where(count > 0, n_out, 0)
     sel = jnp.where(idx < n_out, out, jnp.maximum(count - 1, 0))
     return points[sel], n_out
+
+
+def _pad_path(points: jax.Array, count: jax.Array, capacity: int):
+    """Pads a path to `capacity` rows by repeating its last valid point."""
+    n = points.shape[0]
+    idx = jnp.minimum(jnp.arange(capacity), jnp.maximum(count - 1, 0))
+    return points[jnp.minimum(idx, n - 1)]
+
+
+def _smooth_stage(grid_map, points, count, raw_length, params, config):
+    """Path post-processing stage 2 with certification and fallback.
+
+    The smoothed path replaces the shortcut path only when every segment is
+    certified free and it is no longer than the raw roadmap path.
+
+    Returns:
+      (points [F, 2], count, smoothed, tried, cost_before, cost_after) with
+      F = max(P, M).
+    """
+    m = config.num_waypoints
+    capacity = max(config.path_capacity, m)
+    has_path = count >= 2
+    before = smoothing.resample_path(points, jnp.maximum(count, 1), m)
+    cost_fn = lambda q: smoothing.trajectory_cost(  # noqa: E731
+        q, grid_map, params.weights, radius=params.radius
+    )
+    cost_before = cost_fn(before)
+    shortcut = _pad_path(points, count, capacity)
+    if config.smoothing == "none":
+        return shortcut, count, jnp.array(False), jnp.array(False), (
+            cost_before
+        ), cost_before
+    if config.smoothing == "bspline":
+        candidate = smoothing.bspline_path(points, jnp.maximum(count, 1), m)
+    else:
+        optimizer = config.optimizer
+        if optimizer is None:
+            optimizer = optax.adam(smoothing.DEFAULT_LEARNING_RATE)
+        candidate = smoothing.smooth_path(
+            before,
+            grid_map,
+            optimizer=optimizer,
+            steps=config.smoothing_steps,
+            weights=params.weights,
+            radius=params.radius,
+        ).waypoints
+    check = certify_segments(
+        grid_map,
+        candidate[:-1],
+        candidate[1:],
+        params.radius,
+        trace_steps=config.trace_steps,
+        dense_samples=config.dense_samples,
+        buffer_size=m - 1,
+        window=config.window,
+    )
+    m_count = jnp.int32(m)
+    shorter = metrics.path_length(candidate, m_count) <= raw_length
+    accept = has_path & jnp.all(check.free) & shorter
+    accept &= jnp.all(jnp.isfinite(candidate))
+    cost_after = jnp.where(accept, cost_fn(candidate), cost_before)
+    out = jnp.where(accept, _pad_path(candidate, m_count, capacity), shortcut)
+    return (
+        out,
+        jnp.where(accept, m_count, count),
+        accept,
+        has_path,
+        cost_before,
+        cost_after,
+    )
 
 
 def _buffer_size(config: PlannerConfig, n_slots: int) -> int:
@@ -474,16 +573,20 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
     short_points, short_count = shortcut_path(
         grid_map, raw_points, raw_count, params.radius, config
     )
-    final_points, final_count = short_points, short_count
-
     raw_length = metrics.path_length(raw_points, raw_count)
     shortcut_length = metrics.path_length(short_points, short_count)
+    final_points, final_count, smoothed, tried, cost_before, cost_after = (
+        _smooth_stage(
+            grid_map, short_points, short_count, raw_length, params, config
+        )
+    )
     length = metrics.path_length(final_points, final_count)
     smooth = metrics.smoothness(final_points, final_count)
     raw_smooth = metrics.smoothness(raw_points, raw_count)
     clearance = metrics.min_clearance(
         grid_map, final_points, final_count, window=config.window
     )
+    curvature = metrics.max_curvature(final_points, final_count)
     finite = (
         jnp.isfinite(length)
         & jnp.isfinite(smooth)
@@ -512,6 +615,7 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
     bits = flag(bits, has_path & ~finite, Status.NONFINITE)
     bits = flag(bits, edge_check.overflow, Status.EDGE_BUFFER_OVERFLOW)
     bits = flag(bits, node_path.overflow & reached, Status.PATH_OVERFLOW)
+    bits = flag(bits, has_path & tried & ~smoothed, Status.SMOOTHING_FALLBACK)
 
     def when_success(x, fallback):
         return jnp.where(success, x, fallback)
@@ -526,6 +630,12 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
         smoothness=when_success(smooth, 0.0),
         raw_smoothness=when_success(raw_smooth, 0.0),
         min_clearance=when_success(clearance, 0.0),
+        max_curvature=when_success(curvature, 0.0),
+        clearance_ok=success & (clearance >= 0.5),
+        curvature_ok=success & (curvature < 0.3),
+        cost_before=when_success(cost_before, jnp.inf),
+        cost_after=when_success(cost_after, jnp.inf),
+        smoothed=success & smoothed,
         explored_nodes=n_valid + expanded,
         expanded_nodes=expanded,
         sweeps=found.sweeps,
@@ -729,6 +839,7 @@ def prepare_batch(
     corridor_width=None,
     score_weight=0.5,
     cell_size=None,
+    smoothing_weights=None,
 ):
     """Validates a batch on the host and builds the traced inputs.
 
@@ -798,6 +909,20 @@ def prepare_batch(
     else:
         cell = _param_array("cell_size", cell_size, batch, float)
         _check_range("cell_size", cell, lo=0.0, lo_open=True)
+    if smoothing_weights is None:
+        smoothing_weights = smoothing.DEFAULT_WEIGHTS
+    if len(smoothing_weights) != 3:
+        raise ValueError(
+            "smoothing_weights must be (length, safety, curvature), got "
+            f"{smoothing_weights!r}"
+        )
+    weights = []
+    for name, value in zip(
+        smoothing.SmoothingWeights._fields, smoothing_weights
+    ):
+        arr = _param_array(f"smoothing_weights.{name}", value, batch, float)
+        _check_range(f"smoothing_weights.{name}", arr, lo=0.0)
+        weights.append(jnp.asarray(arr, jnp.float32))
     params = PlanParams(
         k=jnp.asarray(k_arr, jnp.int32),
         radius=jnp.asarray(radius, jnp.float32),
@@ -807,6 +932,7 @@ def prepare_batch(
         corridor_width=jnp.asarray(width, jnp.float32),
         score_weight=jnp.asarray(sw, jnp.float32),
         cell_size=jnp.asarray(cell, jnp.float32),
+        weights=smoothing.SmoothingWeights(*weights),
     )
     return (
         keys,
@@ -834,6 +960,7 @@ def plan_batch(
     corridor_width=None,
     score_weight=0.5,
     cell_size=None,
+    smoothing_weights=None,
 ) -> PlanResult:
     """Plans B problems in one compiled call.
 
@@ -856,6 +983,8 @@ def plan_batch(
       score_weight: weight of |h(v) - h_u| in Eq. 1 (paper: 0.5).
       cell_size: finest grid-hash cell side, metres (default: from the
         sampling density).
+      smoothing_weights: (w1, w2, w3) of Eq. 2 for the smoother (default
+        `smoothing.DEFAULT_WEIGHTS`), each >= 0.
       Each keyword parameter is a scalar or a length-B array; all traced.
 
     Returns:
@@ -880,6 +1009,7 @@ def plan_batch(
         corridor_width=corridor_width,
         score_weight=score_weight,
         cell_size=cell_size,
+        smoothing_weights=smoothing_weights,
     )
     return _plan_jit(keys, grid_map, s, g, params, config, map_axis)
 
@@ -917,6 +1047,7 @@ def plan(
     corridor_width=None,
     score_weight=0.5,
     cell_size=None,
+    smoothing_weights=None,
 ) -> PlanResult:
     """Plans one problem.
 
@@ -927,7 +1058,7 @@ def plan(
       key: a PRNG key (typed or uint32 [2]); no default.
       config: static `PlannerConfig` (default `PlannerConfig()`).
       k, radius, eta, mu, corridor_fraction, corridor_width, score_weight,
-        cell_size: scalars, as in `plan_batch`.
+        cell_size, smoothing_weights: scalars, as in `plan_batch`.
 
     Returns:
       An unbatched `PlanResult`.
@@ -992,6 +1123,7 @@ def plan(
         corridor_width=corridor_width,
         score_weight=score_weight,
         cell_size=cell_size,
+        smoothing_weights=smoothing_weights,
     )
     occ, res, origin = views[0]
     r = float(np.asarray(params.radius)[0])

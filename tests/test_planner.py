@@ -24,7 +24,7 @@ def room():
 
 
 def cfg(**kw):
-    base = dict(n_nodes=256, k_max=8, keep_roadmap=True)
+    base = dict(n_nodes=256, k_max=8, keep_roadmap=True, smoothing="none")
     base.update(kw)
     return PlannerConfig(**base)
 
@@ -265,3 +265,35 @@ def test_uint32_keys_and_lists_of_maps(room):
     )
     assert np.asarray(res.success).all()
     assert len(res) == 2
+
+
+@pytest.mark.parametrize("smoother", ["gradient", "bspline"])
+def test_smoothing_in_the_pipeline_is_certified(room, smoother):
+    grid_map, occ = room
+    oracle = ObstacleOracle(occ, 0.5)
+    config = cfg(smoothing=smoother, num_waypoints=32, smoothing_steps=40)
+    keys = jax.random.split(jax.random.key(11), 6)
+    res = plan_batch(
+        grid_map, [START] * 6, [GOAL] * 6, keys, config, radius=RADIUS
+    )
+    ok = np.asarray(res.success)
+    assert ok.mean() >= 0.6
+    smoothed = np.asarray(res.smoothed)
+    status = np.asarray(res.status)
+    for i in np.nonzero(ok)[0]:
+        pts = res.waypoints(i)
+        assert np.array_equal(pts[0], np.float32(START))
+        assert np.array_equal(pts[-1], np.float32(GOAL))
+        assert oracle.path_distance(pts) > RADIUS
+        assert res.length[i] <= res.raw_length[i] + 1e-4
+        fell_back = bool(status[i] & Status.SMOOTHING_FALLBACK)
+        assert fell_back == (not smoothed[i])
+        if smoothed[i]:
+            assert len(pts) == 32
+        else:
+            np.testing.assert_allclose(res.length[i], res.shortcut_length[i])
+    if smoother == "gradient":
+        assert smoothed[ok].mean() >= 0.5
+        assert np.all(
+            np.asarray(res.cost_after)[ok] <= np.asarray(res.cost_before)[ok]
+        )
