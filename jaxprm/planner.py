@@ -34,7 +34,7 @@ from .collision import certify_segments
 from .maps import GridMap, stack_maps
 from .sampling import sample_nodes
 
-METHODS = ("astar-prm", "prm")
+METHODS = ("astar-prm", "prm", "lazy-prm")
 HEURISTICS = ("euclidean", "manhattan")
 K_RULES = ("paper", "half")
 SELECTS = ("free", "paper")
@@ -97,8 +97,9 @@ class PlannerConfig:
       n_nodes: N, roadmap nodes including start and goal (>= 2).
       k_max: K, the most neighbours a node connects to; traced k <= K.
       method: "astar-prm" (corridor sampling, dynamic k, Eq. 1 scoring,
-        heuristic pruning) or "prm" (uniform sampling, k nearest,
-        shortest path).
+        heuristic pruning), "prm" (uniform sampling, k nearest, shortest
+        path) or "lazy-prm" (PRM's roadmap, edges checked lazily on the
+        found path).
       heuristic: "euclidean" (admissible: optimal on the roadmap) or
         "manhattan" (the paper abstract's; inadmissible with Euclidean
         edge costs, so pruning acts like weighted A*).
@@ -118,6 +119,9 @@ class PlannerConfig:
       trace_steps, dense_samples, edge_buffer, window: the segment
         certificate (sphere-tracing steps per end, exact samples, exact-stage
         capacity as a fraction of edge slots, exact window half-width).
+      lazy_rounds: search-and-check rounds of "lazy-prm" (Bohlin and
+        Kavraki's Lazy PRM: roadmap without edge checks, certify the found
+        path, drop colliding edges, search again).
       smoothing: path post-processing stage 2 (paper II.C(3).2):
         "gradient" (default: Eq. 2 minimised with optax), "bspline" (a
         clamped cubic B-spline through the shortcut path) or "none".
@@ -146,6 +150,7 @@ class PlannerConfig:
     dense_samples: int = 32
     edge_buffer: float = 0.25
     window: int = 1
+    lazy_rounds: int = 16
     smoothing: str = "gradient"
     num_waypoints: int = 128
     smoothing_steps: int = 200
@@ -194,6 +199,7 @@ def check_config(config: PlannerConfig) -> None:
         "trace_steps",
         "dense_samples",
         "window",
+        "lazy_rounds",
     ):
         value = getattr(config, name)
         if not _is_int(value):
@@ -246,7 +252,9 @@ def check_config(config: PlannerConfig) -> None:
         not _is_int(config.grid_table) or config.grid_table < 3
     ):
         raise ValueError(f"grid_table={config.grid_table!r} must be >= 3")
-    for name in ("grid_levels", "cell_capacity", "trace_steps", "window"):
+    for name in (
+        "grid_levels", "cell_capacity", "trace_steps", "window", "lazy_rounds"
+    ):
         if getattr(config, name) < 1:
             raise ValueError(f"{name}={getattr(config, name)} must be >= 1")
     if config.path_capacity < 2:
@@ -471,6 +479,91 @@ def _smooth_stage(grid_map, points, count, raw_length, params, config):
     )
 
 
+class _NoCheck(NamedTuple):
+    overflow: bool = False
+
+
+def _lazy_weights(xy, nbr, resolution):
+    """Edge lengths of a roadmap that is not collision-checked yet."""
+    n = nbr.shape[0]
+    xy_pad = jnp.concatenate([xy, jnp.zeros((1, 2), xy.dtype)])
+    d = xy_pad[nbr] - xy[:, None, :]
+    length = jnp.sqrt(jnp.sum(d * d, axis=-1))
+    ok = (nbr < n) & (length > 1e-3 * resolution)
+    return jnp.where(ok, length, jnp.inf)
+
+
+def _lazy_search(grid_map, xy, nbr, weight, radius, config):
+    """Lazy PRM: search, certify the path's edges, drop colliding ones.
+
+    Repeats up to `config.lazy_rounds` times, all fixed-size. Edges found
+    free are remembered so later rounds do not re-check them.
+
+    Returns:
+      (SearchResult, Path, nbr, weight, done) where done says the last path
+      was fully certified (or no path exists).
+    """
+    n, k = nbr.shape
+    p = config.path_capacity
+
+    def search_once(weight):
+        found = search.relax(nbr, weight, 0, 1, max_sweeps=config.max_sweeps)
+        path = search.extract_path(found.parent, 0, 1, p)
+        return found, path
+
+    def round_(state):
+        i, weight, known, _, _, _ = state
+        found, path = search_once(weight)
+        a, b = path.nodes[:-1], path.nodes[1:]
+        seg = jnp.arange(p - 1) < path.count - 1
+        # The slots holding each path edge, from either end.
+        fwd = (nbr[a] == b[:, None]) & seg[:, None]  # [P-1, K]
+        bwd = (nbr[b] == a[:, None]) & seg[:, None]
+        already = jnp.any(fwd & known[a], axis=1) | jnp.any(bwd & known[b], 1)
+        check = certify_segments(
+            grid_map,
+            xy[a],
+            xy[b],
+            radius,
+            trace_steps=config.trace_steps,
+            dense_samples=config.dense_samples,
+            buffer_size=p - 1,
+            window=config.window,
+            active=seg & ~already,
+        )
+        free = check.free | already
+        blocked = seg & ~free
+        mark = jnp.zeros((n, k), bool)
+        mark = mark.at[a].max(fwd & blocked[:, None], mode="drop")
+        mark = mark.at[b].max(bwd & blocked[:, None], mode="drop")
+        good = jnp.zeros((n, k), bool)
+        good = good.at[a].max(fwd & free[:, None], mode="drop")
+        good = good.at[b].max(bwd & free[:, None], mode="drop")
+        weight = jnp.where(mark, jnp.inf, weight)
+        done = ~jnp.any(blocked) | (path.count == 0)
+        return i + 1, weight, known | good, done, found, path
+
+    def cond(state):
+        i, _, _, done, _, _ = state
+        return ~done & (i < config.lazy_rounds)
+
+    found0, path0 = search_once(weight)
+    state = (
+        jnp.int32(0),
+        weight,
+        jnp.zeros((n, k), bool),
+        jnp.array(False),
+        found0,
+        path0,
+    )
+    _, weight, known, done, found, path = jax.lax.while_loop(
+        cond, round_, state
+    )
+    # Only certified edges remain in the returned roadmap.
+    weight = jnp.where(known, weight, jnp.inf)
+    return found, path, jnp.where(known, nbr, n), weight, done
+
+
 def _buffer_size(config: PlannerConfig, n_slots: int) -> int:
     return max(1, int(math.ceil(config.edge_buffer * n_slots)))
 
@@ -526,7 +619,14 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
         dense_samples=config.dense_samples,
         window=config.window,
     )
-    if config.select == "free":
+    lazy = config.method == "lazy-prm"
+    if lazy:
+        nbr, _ = roadmap.select_neighbors(
+            cand, cand_dist, h, k_node, config.k_max, score_weight
+        )
+        weight = _lazy_weights(xy, nbr, grid_map.resolution)
+        edge_check = None
+    elif config.select == "free":
         # Certify every candidate, then score only the free ones.
         cand_weight, edge_check = roadmap.certify_edges(
             grid_map,
@@ -560,12 +660,21 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
 
     h_search = h if astar else jnp.zeros_like(h)
     eta = params.eta if astar else jnp.float32(1.0)
-    found = search.relax(
-        nbr, weight, 0, 1, h_search, eta, max_sweeps=config.max_sweeps
-    )
+    if lazy:
+        found, node_path, nbr, weight, lazy_done = _lazy_search(
+            grid_map, xy, nbr, weight, params.radius, config
+        )
+        edge_check = _NoCheck()
+    else:
+        found = search.relax(
+            nbr, weight, 0, 1, h_search, eta, max_sweeps=config.max_sweeps
+        )
+        node_path = search.extract_path(
+            found.parent, 0, 1, config.path_capacity
+        )
+        lazy_done = jnp.array(True)
     cost = found.cost[1]
-    reached = start_ok & goal_ok & jnp.isfinite(cost)
-    node_path = search.extract_path(found.parent, 0, 1, config.path_capacity)
+    reached = start_ok & goal_ok & jnp.isfinite(cost) & lazy_done
     raw_points = xy[node_path.nodes]
     raw_count = jnp.where(reached, node_path.count, 0)
     has_path = reached & (raw_count >= 2)
@@ -611,7 +720,7 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
     bits = flag(bits, ~goal_ok, Status.INVALID_GOAL)
     bits = flag(bits, start_ok & goal_ok & ~reached, Status.NO_PATH)
     bits = flag(bits, knn_inexact > 0, Status.KNN_OVERFLOW)
-    bits = flag(bits, ~found.converged, Status.NOT_CONVERGED)
+    bits = flag(bits, ~found.converged | ~lazy_done, Status.NOT_CONVERGED)
     bits = flag(bits, has_path & ~finite, Status.NONFINITE)
     bits = flag(bits, edge_check.overflow, Status.EDGE_BUFFER_OVERFLOW)
     bits = flag(bits, node_path.overflow & reached, Status.PATH_OVERFLOW)

@@ -44,7 +44,7 @@ def roadmap_dijkstra(rm, source=0):
     return dijkstra(graph, indices=source)
 
 
-@pytest.mark.parametrize("method", ["astar-prm", "prm"])
+@pytest.mark.parametrize("method", ["astar-prm", "prm", "lazy-prm"])
 def test_paths_are_collision_free_and_exact_at_ends(room, method):
     grid_map, occ = room
     oracle = ObstacleOracle(occ, 0.5)
@@ -297,3 +297,28 @@ def test_smoothing_in_the_pipeline_is_certified(room, smoother):
         assert np.all(
             np.asarray(res.cost_after)[ok] <= np.asarray(res.cost_before)[ok]
         )
+
+
+def test_lazy_prm_drops_colliding_edges(room):
+    grid_map, _ = room
+    res = plan(
+        grid_map, START, GOAL, jax.random.key(3), cfg(method="lazy-prm"),
+        radius=RADIUS,
+    )
+    assert bool(res.success)
+    rm = res.roadmap
+    # Every edge left in the returned roadmap was certified.
+    nbr, w = np.asarray(rm.nbr), np.asarray(rm.weight)
+    n = nbr.shape[0]
+    u, j = np.nonzero((nbr < n) & np.isfinite(w))
+    xy = np.asarray(rm.nodes)
+    check = jaxprm.certify_segments(
+        grid_map, xy[u], xy[nbr[u, j]], RADIUS, buffer_size=len(u)
+    )
+    assert np.asarray(check.free).all()
+    # Same samples and candidates as PRM: once every edge of its path is
+    # certified, its cost is PRM's optimum (PRM's roadmap holds all free
+    # candidate edges; the lazy one keeps every edge not found blocked).
+    prm = plan(grid_map, START, GOAL, jax.random.key(3), cfg(method="prm"),
+               radius=RADIUS)
+    np.testing.assert_allclose(float(res.cost), float(prm.cost), rtol=1e-5)
