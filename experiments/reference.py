@@ -1,7 +1,8 @@
 """The paper's reference problem at N=1000, k=10, 12 seeds, for each method.
 
 Runs A*-PRM (default variant, the paper's rules as written, and the
-Manhattan heuristic) and classical PRM on maps/warehouse.yaml, and writes
+Manhattan heuristic), classical PRM and lazy PRM on maps/warehouse.yaml,
+and writes
 experiments/results/reference.md and reference.csv: success rate, trimmed
 mean (max and min removed, the paper's protocol) and std of the raw roadmap
 length and the shortcut length, smoothness and explored nodes.
@@ -25,6 +26,8 @@ from jaxprm import PlannerConfig, load_map, plan_batch, reference_problem
 from jaxprm.report import trimmed_stats
 
 ROOT = Path(__file__).resolve().parent.parent
+# Tangent visibility graph optimum at radius 0.5 m (experiments/geodesic.py).
+GEODESIC = 954.24
 VARIANTS = [
     ("astar-prm (default: euclidean, k_rule=half, select=free)", {}),
     ("astar-prm, manhattan heuristic", {"heuristic": "manhattan"}),
@@ -38,6 +41,8 @@ VARIANTS = [
         {"k_rule": "paper", "select": "paper", "heuristic": "manhattan"},
     ),
     ("prm", {"method": "prm"}),
+    ("lazy-prm", {"method": "lazy-prm"}),
+    ("astar-prm, no smoothing (shortcut only)", {"smoothing": "none"}),
 ]
 
 
@@ -58,7 +63,7 @@ def main():
     keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.key(0), s))(
         np.arange(b)
     )
-    rows, lines = [], []
+    rows = []
     for name, options in VARIANTS:
         config = PlannerConfig(n_nodes=1000, k_max=10, **options)
         t0 = time.perf_counter()
@@ -74,11 +79,18 @@ def main():
         jax.block_until_ready(res)
         run = time.perf_counter() - t0
         ok = np.asarray(res.success)
+        both_ok = np.asarray(res.clearance_ok) & np.asarray(res.curvature_ok)
         row = {
             "variant": name,
             "success": f"{ok.sum()}/{b}",
             "raw_length": fmt(np.asarray(res.raw_length)[ok]),
-            "shortcut_length": fmt(np.asarray(res.length)[ok]),
+            "shortcut_length": fmt(np.asarray(res.shortcut_length)[ok]),
+            "final_length": fmt(np.asarray(res.length)[ok]),
+            "final_over_geodesic": (
+                f"{np.mean(np.asarray(res.length)[ok]) / GEODESIC:.3f}"
+            ),
+            "smoothed": f"{np.asarray(res.smoothed).sum()}/{b}",
+            "constraints_met": f"{np.sum(both_ok)}/{b}",
             "smoothness_deg_per_m": fmt(np.asarray(res.smoothness)[ok]),
             "explored_nodes": fmt(np.asarray(res.explored_nodes)),
             "sweeps": fmt(np.asarray(res.sweeps)),
@@ -96,8 +108,10 @@ def main():
     os.replace(out / "reference.csv.tmp", out / "reference.csv")
     header = (
         "| variant | success | raw length (m) | shortcut length (m) | "
-        "smoothness (deg/m) | explored nodes | sweeps | ms/plan | "
-        "first call (s) |\n|---|---|---|---|---|---|---|---|---|\n"
+        "final length (m) | final / geodesic | smoothed | clearance >= 0.5 "
+        "and curvature < 0.3 | smoothness (deg/m) | explored nodes | sweeps "
+        "| ms/plan | first call (s) |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     body = "".join(
         "| " + " | ".join(str(v) for v in r.values()) + " |\n" for r in rows

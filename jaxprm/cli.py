@@ -32,9 +32,7 @@ class CliError(ValueError):
 def _default_map() -> Path:
     if DEFAULT_MAP.exists():
         return DEFAULT_MAP
-    raise CliError(
-        f"no map given and the shipped map {DEFAULT_MAP} is missing"
-    )
+    raise CliError(f"no map given and the shipped map {DEFAULT_MAP} is missing")
 
 
 def _endpoints(args, grid_map, map_path):
@@ -47,8 +45,7 @@ def _endpoints(args, grid_map, map_path):
         if given is None:
             if ref is None:
                 raise CliError(
-                    f"--{name} is required: {map_path} has no reference "
-                    "problem"
+                    f"--{name} is required: {map_path} has no reference problem"
                 )
             points.append(np.asarray(ref[0 if name == "start" else 1]))
         elif args.pixels:

@@ -253,18 +253,18 @@ def check_config(config: PlannerConfig) -> None:
     ):
         raise ValueError(f"grid_table={config.grid_table!r} must be >= 3")
     for name in (
-        "grid_levels", "cell_capacity", "trace_steps", "window", "lazy_rounds"
+        "grid_levels",
+        "cell_capacity",
+        "trace_steps",
+        "window",
+        "lazy_rounds",
     ):
         if getattr(config, name) < 1:
             raise ValueError(f"{name}={getattr(config, name)} must be >= 1")
     if config.path_capacity < 2:
-        raise ValueError(
-            f"path_capacity={config.path_capacity} must be >= 2"
-        )
+        raise ValueError(f"path_capacity={config.path_capacity} must be >= 2")
     if config.dense_samples < 2:
-        raise ValueError(
-            f"dense_samples={config.dense_samples} must be >= 2"
-        )
+        raise ValueError(f"dense_samples={config.dense_samples} must be >= 2")
     if config.max_sweeps is not None and (
         not _is_int(config.max_sweeps) or config.max_sweeps < 1
     ):
@@ -436,9 +436,14 @@ def _smooth_stage(grid_map, points, count, raw_length, params, config):
     cost_before = cost_fn(before)
     shortcut = _pad_path(points, count, capacity)
     if config.smoothing == "none":
-        return shortcut, count, jnp.array(False), jnp.array(False), (
-            cost_before
-        ), cost_before
+        return (
+            shortcut,
+            count,
+            jnp.array(False),
+            jnp.array(False),
+            (cost_before),
+            cost_before,
+        )
     if config.smoothing == "bspline":
         candidate = smoothing.bspline_path(points, jnp.maximum(count, 1), m)
     else:
@@ -705,9 +710,7 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
 
     g = found.cost
     c_star = jnp.where(reached, cost, jnp.inf)
-    expanded = jnp.sum(
-        valid & (g + eta * h_search < c_star), dtype=jnp.int32
-    )
+    expanded = jnp.sum(valid & (g + eta * h_search < c_star), dtype=jnp.int32)
     expanded = expanded + reached.astype(jnp.int32)  # the goal itself
     n_valid = jnp.sum(valid, dtype=jnp.int32)
 
@@ -795,8 +798,7 @@ def _param_array(name: str, value, batch: int, dtype) -> np.ndarray:
         arr = np.broadcast_to(arr, (batch,))
     if arr.shape != (batch,):
         raise ValueError(
-            f"{name} must be a scalar or have shape [{batch}], got "
-            f"{arr.shape}"
+            f"{name} must be a scalar or have shape [{batch}], got {arr.shape}"
         )
     if not np.issubdtype(arr.dtype, np.number) or np.issubdtype(
         arr.dtype, np.complexfloating
@@ -825,7 +827,10 @@ def _show(arr) -> str:
 
 
 def default_cell_size(
-    config: PlannerConfig, extent: np.ndarray, corridor_fraction, corridor_width,
+    config: PlannerConfig,
+    extent: np.ndarray,
+    corridor_fraction,
+    corridor_width,
     straight: np.ndarray,
 ) -> np.ndarray:
     """Finest grid-hash cell side (metres) for the densest sampled region.
@@ -1008,10 +1013,7 @@ def prepare_batch(
     sw = _param_array("score_weight", score_weight, batch, float)
     _check_range("score_weight", sw, lo=0.0)
     extent = np.array(
-        [
-            [occ.shape[1] * res, occ.shape[0] * res]
-            for occ, res, _ in views
-        ]
+        [[occ.shape[1] * res, occ.shape[0] * res] for occ, res, _ in views]
     )
     if cell_size is None:
         cell = default_cell_size(config, extent, frac, width, straight)
@@ -1027,7 +1029,7 @@ def prepare_batch(
         )
     weights = []
     for name, value in zip(
-        smoothing.SmoothingWeights._fields, smoothing_weights
+        smoothing.SmoothingWeights._fields, smoothing_weights, strict=True
     ):
         arr = _param_array(f"smoothing_weights.{name}", value, batch, float)
         _check_range(f"smoothing_weights.{name}", arr, lo=0.0)
@@ -1135,8 +1137,10 @@ def _check_endpoint(name, xy, occ, res, origin, radius):
         )
     d = _host_clearance(occ, res, origin, np.array([xy]), radius / res + 2)[0]
     if d <= radius:
-        where = "inside an obstacle" if d == 0 else (
-            f"{d:.3g} m from an obstacle, within the radius {radius:g} m"
+        where = (
+            "inside an obstacle"
+            if d == 0
+            else (f"{d:.3g} m from an obstacle, within the radius {radius:g} m")
         )
         raise ValueError(f"{name}=({x:g}, {y:g}) is {where}")
 

@@ -257,9 +257,13 @@ def render_plan_png(
     raw = result.raw_waypoints()
     final = result.waypoints()
     if len(raw):
-        plot_path(ax, raw, color="tab:orange", linewidth=1.2, label="roadmap path")
+        plot_path(
+            ax, raw, color="tab:orange", linewidth=1.2, label="roadmap path"
+        )
     if len(final):
-        plot_path(ax, final, color="tab:blue", linewidth=2.0, label="final path")
+        plot_path(
+            ax, final, color="tab:blue", linewidth=2.0, label="final path"
+        )
     plot_start_goal(ax, start, goal)
     if len(raw) or len(final):
         ax.legend(loc="upper right", fontsize=8)

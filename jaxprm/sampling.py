@@ -69,7 +69,9 @@ def sample_nodes(
         key_uniform, (n_free, 2), minval=lo[None], maxval=hi[None]
     )
     along = jax.random.uniform(key_along, (n_free, 1))
-    across = jax.random.uniform(key_across, (n_free, 1), minval=-0.5, maxval=0.5)
+    across = jax.random.uniform(
+        key_across, (n_free, 1), minval=-0.5, maxval=0.5
+    )
     axis = goal - start
     normal = jnp.stack([-axis[1], axis[0]]) / jnp.maximum(
         jnp.linalg.norm(axis), 1e-12

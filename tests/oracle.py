@@ -76,5 +76,5 @@ class ObstacleOracle:
             return float(self.distance(pts)[0])
         return min(
             self.segment_distance(p, q, spacing_cells)
-            for p, q in zip(pts[:-1], pts[1:])
+            for p, q in zip(pts[:-1], pts[1:], strict=True)
         )

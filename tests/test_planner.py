@@ -2,7 +2,6 @@
 flags and input validation."""
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 from helpers import room_map, walled_goal_map
@@ -50,7 +49,11 @@ def test_paths_are_collision_free_and_exact_at_ends(room, method):
     oracle = ObstacleOracle(occ, 0.5)
     keys = jax.random.split(jax.random.key(0), 10)
     res = plan_batch(
-        grid_map, [START] * 10, [GOAL] * 10, keys, cfg(method=method),
+        grid_map,
+        [START] * 10,
+        [GOAL] * 10,
+        keys,
+        cfg(method=method),
         radius=RADIUS,
     )
     ok = np.asarray(res.success)
@@ -60,7 +63,9 @@ def test_paths_are_collision_free_and_exact_at_ends(room, method):
             assert np.array_equal(pts[0], np.float32(START))
             assert np.array_equal(pts[-1], np.float32(GOAL))
             assert oracle.path_distance(pts) > RADIUS
-            seg = np.linalg.norm(np.diff(pts.astype(np.float64), axis=0), axis=1)
+            seg = np.linalg.norm(
+                np.diff(pts.astype(np.float64), axis=0), axis=1
+            )
             assert seg.sum() >= np.linalg.norm(np.subtract(GOAL, START))
         raw = res.raw_waypoints(i).astype(np.float64)
         raw_len = np.linalg.norm(np.diff(raw, axis=0), axis=1).sum()
@@ -74,7 +79,11 @@ def test_paths_are_collision_free_and_exact_at_ends(room, method):
 def test_costs_equal_scipy_dijkstra(room, method):
     grid_map, _ = room
     res = plan(
-        grid_map, START, GOAL, jax.random.key(3), cfg(method=method),
+        grid_map,
+        START,
+        GOAL,
+        jax.random.key(3),
+        cfg(method=method),
         radius=RADIUS,
     )
     rm = res.roadmap
@@ -96,13 +105,25 @@ def test_batch_equals_single_plans_and_one_compile(room):
     radii = np.array([0.3, 0.25, 0.3, 0.35])
     etas = np.array([1.0, 1.0, 1.5, 1.0])
     batch = plan_batch(
-        grid_map, [START] * 4, [GOAL] * 4, keys, config, k=ks, radius=radii,
+        grid_map,
+        [START] * 4,
+        [GOAL] * 4,
+        keys,
+        config,
+        k=ks,
+        radius=radii,
         eta=etas,
     )
     for i in range(4):
         one = plan(
-            grid_map, START, GOAL, keys[i], config, k=int(ks[i]),
-            radius=float(radii[i]), eta=float(etas[i]),
+            grid_map,
+            START,
+            GOAL,
+            keys[i],
+            config,
+            k=int(ks[i]),
+            radius=float(radii[i]),
+            eta=float(etas[i]),
         )
         assert np.array_equal(one.waypoints(), batch.waypoints(i))
         assert np.array_equal(one.raw_waypoints(), batch.raw_waypoints(i))
@@ -114,12 +135,22 @@ def test_batch_equals_single_plans_and_one_compile(room):
     with jax.log_compiles(True):
         again = plan_batch(
             jaxprm.stack_maps([grid_map, other, grid_map, other]),
-            [START] * 4, [GOAL] * 4, keys, config, k=ks[::-1],
-            radius=radii[::-1], eta=1.2,
+            [START] * 4,
+            [GOAL] * 4,
+            keys,
+            config,
+            k=ks[::-1],
+            radius=radii[::-1],
+            eta=1.2,
         )
         again2 = plan_batch(
             jaxprm.stack_maps([other, other, grid_map, grid_map]),
-            [START] * 4, [GOAL] * 4, keys, config, k=3, radius=0.2,
+            [START] * 4,
+            [GOAL] * 4,
+            keys,
+            config,
+            k=3,
+            radius=0.2,
         )
     assert _plan_jit._cache_size() == before + 1  # the stacked-map variant
     assert np.asarray(again.success).all() and np.asarray(again2.success).all()
@@ -128,8 +159,12 @@ def test_batch_equals_single_plans_and_one_compile(room):
 def test_unreachable_goal_gives_no_path():
     grid_map, occ = walled_goal_map()
     res = plan(
-        grid_map, (3.0, 15.0), (25.0, 15.0), jax.random.key(0),
-        cfg(n_nodes=200), radius=0.3,
+        grid_map,
+        (3.0, 15.0),
+        (25.0, 15.0),
+        jax.random.key(0),
+        cfg(n_nodes=200),
+        radius=0.3,
     )
     assert not bool(res.success)
     assert int(res.status) & Status.NO_PATH
@@ -156,13 +191,20 @@ def test_invalid_problem_in_batch_is_flagged_alone(room):
 def test_flags_path_and_knn_overflow(room):
     grid_map, _ = room
     res = plan(
-        grid_map, START, GOAL, jax.random.key(0), cfg(path_capacity=2),
+        grid_map,
+        START,
+        GOAL,
+        jax.random.key(0),
+        cfg(path_capacity=2),
         radius=RADIUS,
     )
     assert not bool(res.success)
     assert int(res.status) & Status.PATH_OVERFLOW
     grid = plan(
-        grid_map, START, GOAL, jax.random.key(0),
+        grid_map,
+        START,
+        GOAL,
+        jax.random.key(0),
         cfg(neighbor_search="grid", cell_capacity=2, grid_levels=1),
         radius=RADIUS,
     )
@@ -171,12 +213,18 @@ def test_flags_path_and_knn_overflow(room):
 
 def test_grid_neighbours_give_the_same_plan_when_exact(room):
     grid_map, _ = room
-    dense = plan(grid_map, START, GOAL, jax.random.key(5), cfg(),
-                 radius=RADIUS)
+    dense = plan(grid_map, START, GOAL, jax.random.key(5), cfg(), radius=RADIUS)
     grid = plan(
-        grid_map, START, GOAL, jax.random.key(5),
-        cfg(neighbor_search="grid", grid_levels=3, cell_capacity=128,
-            grid_table=30),
+        grid_map,
+        START,
+        GOAL,
+        jax.random.key(5),
+        cfg(
+            neighbor_search="grid",
+            grid_levels=3,
+            cell_capacity=128,
+            grid_table=30,
+        ),
         radius=RADIUS,
         cell_size=4.0,
     )
@@ -249,8 +297,14 @@ def test_batch_shape_errors(room):
     with pytest.raises(ValueError, match="keys must"):
         plan_batch(grid_map, [START] * 3, [GOAL] * 3, keys, cfg())
     with pytest.raises(ValueError, match=r"radius must be a scalar or"):
-        plan_batch(grid_map, [START] * 2, [GOAL] * 2, keys, cfg(),
-                   radius=[0.1, 0.2, 0.3])
+        plan_batch(
+            grid_map,
+            [START] * 2,
+            [GOAL] * 2,
+            keys,
+            cfg(),
+            radius=[0.1, 0.2, 0.3],
+        )
     with pytest.raises(ValueError, match="3 maps given for 2 problems"):
         plan_batch([grid_map] * 3, [START] * 2, [GOAL] * 2, keys, cfg())
 
@@ -260,7 +314,11 @@ def test_uint32_keys_and_lists_of_maps(room):
     small, _ = room_map(h=30, w=60, res=0.5)
     raw_keys = jax.random.key_data(jax.random.split(jax.random.key(0), 2))
     res = plan_batch(
-        [grid_map, small], [START] * 2, [GOAL, (27.0, 12.0)], raw_keys, cfg(),
+        [grid_map, small],
+        [START] * 2,
+        [GOAL, (27.0, 12.0)],
+        raw_keys,
+        cfg(),
         radius=RADIUS,
     )
     assert np.asarray(res.success).all()
@@ -302,7 +360,11 @@ def test_smoothing_in_the_pipeline_is_certified(room, smoother):
 def test_lazy_prm_drops_colliding_edges(room):
     grid_map, _ = room
     res = plan(
-        grid_map, START, GOAL, jax.random.key(3), cfg(method="lazy-prm"),
+        grid_map,
+        START,
+        GOAL,
+        jax.random.key(3),
+        cfg(method="lazy-prm"),
         radius=RADIUS,
     )
     assert bool(res.success)
@@ -319,6 +381,12 @@ def test_lazy_prm_drops_colliding_edges(room):
     # Same samples and candidates as PRM: once every edge of its path is
     # certified, its cost is PRM's optimum (PRM's roadmap holds all free
     # candidate edges; the lazy one keeps every edge not found blocked).
-    prm = plan(grid_map, START, GOAL, jax.random.key(3), cfg(method="prm"),
-               radius=RADIUS)
+    prm = plan(
+        grid_map,
+        START,
+        GOAL,
+        jax.random.key(3),
+        cfg(method="prm"),
+        radius=RADIUS,
+    )
     np.testing.assert_allclose(float(res.cost), float(prm.cost), rtol=1e-5)
