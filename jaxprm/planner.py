@@ -150,7 +150,7 @@ class PlannerConfig:
     dense_samples: int = 32
     edge_buffer: float = 0.25
     window: int = 1
-    lazy_rounds: int = 16
+    lazy_rounds: int = 256
     smoothing: str = "gradient"
     num_waypoints: int = 128
     smoothing_steps: int = 200
