@@ -15,6 +15,7 @@ same machine) by putting that copy first on PYTHONPATH.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import statistics
@@ -37,6 +38,11 @@ def timed(fn, args, repeats):
     t0 = time.perf_counter()
     compiled = fn.lower(*args).compile()
     compile_s = time.perf_counter() - t0
+    if os.environ.get("PROFILE_KERNELS"):
+        text = compiled.as_text()
+        print(
+            f"  kernels {text.count('fusion(')}, loops {text.count(' while(')}"
+        )
     out = jax.block_until_ready(compiled(*args))
     runs = []
     for _ in range(repeats):
@@ -52,13 +58,22 @@ def main():
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--nodes", type=int, default=1000)
     parser.add_argument("--k", type=int, default=10)
-    parser.add_argument("--stages", default="all")
+    parser.add_argument(
+        "--smoothing",
+        default="none",
+        help="the full plan's smoothing stage (where the planner has one)",
+    )
     args = parser.parse_args()
 
     map_path = ROOT / "maps/warehouse.yaml"
     grid_map = jaxprm.load_map(map_path)
     start, goal = jaxprm.reference_problem(map_path)
-    config = planner.PlannerConfig(n_nodes=args.nodes, k_max=args.k)
+    options = {}
+    if "smoothing" in {
+        f.name for f in dataclasses.fields(planner.PlannerConfig)
+    }:
+        options["smoothing"] = args.smoothing
+    config = planner.PlannerConfig(n_nodes=args.nodes, k_max=args.k, **options)
     b, n, c = args.batch, config.n_nodes, config.candidates
     keys = jax.random.split(jax.random.key(0), b)
     starts = jnp.asarray(np.tile(start, (b, 1)), jnp.float32)
@@ -68,7 +83,8 @@ def main():
     k = jnp.full((b,), args.k, jnp.int32)
     frac = jnp.full((b,), 0.7, jnp.float32)
     width = jnp.asarray(
-        0.25 * np.linalg.norm(np.asarray(goal) - np.asarray(start))
+        0.25
+        * np.linalg.norm(np.asarray(goal) - np.asarray(start))
         * np.ones(b),
         jnp.float32,
     )
@@ -92,7 +108,9 @@ def main():
 
     def sample(grid_map, field, key, s, g, r, f, w):
         nodes = sample_nodes(key, grid_map, s, g, n, f, w, r, config.window)
-        return nodes.xy, nodes.valid.at[1].set(nodes.valid[1] & ~jnp.all(s == g))
+        return nodes.xy, nodes.valid.at[1].set(
+            nodes.valid[1] & ~jnp.all(s == g)
+        )
 
     def knn(grid_map, field, xy, valid):
         return roadmap.dense_candidates(xy, valid, c)
@@ -100,9 +118,14 @@ def main():
     def edges(grid_map, field, xy, cand, r, m):
         extra = {} if field is None else {"field": field}
         w, check = roadmap.certify_edges(
-            grid_map, xy, cand, r, m,
+            grid_map,
+            xy,
+            cand,
+            r,
+            m,
             buffer_size=max(1, math.ceil(config.edge_buffer * n * c)),
-            **certify, **extra,
+            **certify,
+            **extra,
         )
         return w, check.buffered, check.overflow
 
@@ -128,12 +151,15 @@ def main():
         count = jnp.where(jnp.isfinite(cost[1]), node_path.count, 0)
         return planner.shortcut_path(grid_map, pts, count, r, config)
 
-    params = planner.PlanParams(
-        k=k, radius=radius, eta=jnp.ones((b,), jnp.float32), mu=mu,
-        corridor_fraction=frac, corridor_width=width,
-        score_weight=jnp.full((b,), 0.5, jnp.float32),
-        cell_size=jnp.ones((b,), jnp.float32),
+    prepared = planner.prepare_batch(
+        grid_map,
+        np.tile(start, (b, 1)),
+        np.tile(goal, (b, 1)),
+        keys,
+        config,
+        radius=0.5,
     )
+    params = prepared[5]
 
     def full(grid_map, keys, s, g, p):
         return planner._plan_vmapped(keys, grid_map, s, g, p, config, None)
@@ -148,32 +174,40 @@ def main():
         return out
 
     xy, valid = stage(
-        "sample nodes", vm(sample)(keys, starts, goals, radius, frac, width))
+        "sample nodes", vm(sample)(keys, starts, goals, radius, frac, width)
+    )
     cand, cand_dist = stage("dense knn + top_k", vm(knn)(xy, valid))
     cand_weight, buffered, overflow = stage(
-        "edge certification", vm(edges)(xy, cand, radius, mu))
+        "edge certification", vm(edges)(xy, cand, radius, mu)
+    )
     nbr, weight, h = stage(
         "select neighbours",
-        vm(select)(xy, cand, cand_dist, cand_weight, goals, k))
+        vm(select)(xy, cand, cand_dist, cand_weight, goals, k),
+    )
     cost, parent, sweeps = stage("relaxation", vm(relax)(nbr, weight, h))
     stage("path + shortcut", vm(path)(xy, parent, cost, radius))
     res = stage(
-        "full plan", (jax.jit(full), (grid_map, keys, starts, goals, params)))
+        "full plan", (jax.jit(full), (grid_map, keys, starts, goals, params))
+    )
     total = sum(r[2] for r in rows[:-1])
 
     print(f"jaxprm from {os.path.dirname(jaxprm.__file__)}")
-    print(f"{jax.devices()[0].device_kind}, {os.cpu_count()} cpus, "
-          f"batch {b}, N={n}, C={c}, medians of {rep} runs")
+    print(
+        f"{jax.devices()[0].device_kind}, {os.cpu_count()} cpus, "
+        f"batch {b}, N={n}, C={c}, medians of {rep} runs"
+    )
     print(f"{'stage':<22}{'compile s':>10}{'ms/plan':>10}")
     for name, compile_s, ms in rows:
         print(f"{name:<22}{compile_s:>10.2f}{ms:>10.2f}")
     print(f"{'sum of stages':<22}{'':>10}{total:>10.2f}")
-    print(f"buffered slots per plan: {float(np.mean(buffered)):.0f} of "
-          f"{n * c} (overflow: {bool(np.any(overflow))}); "
-          f"sweeps {float(np.mean(sweeps)):.1f}; success "
-          f"{int(np.sum(res.success))}/{b}; mean length "
-          f"{float(np.mean(np.asarray(res.length))):.2f}; valid edges "
-          f"{float(np.mean(np.asarray(res.valid_edges))):.1f}")
+    print(
+        f"buffered slots per plan: {float(np.mean(buffered)):.0f} of "
+        f"{n * c} (overflow: {bool(np.any(overflow))}); "
+        f"sweeps {float(np.mean(sweeps)):.1f}; success "
+        f"{int(np.sum(res.success))}/{b}; mean length "
+        f"{float(np.mean(np.asarray(res.length))):.2f}; valid edges "
+        f"{float(np.mean(np.asarray(res.valid_edges))):.1f}"
+    )
 
 
 if __name__ == "__main__":

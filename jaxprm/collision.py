@@ -20,22 +20,38 @@ middle part go to a fixed-capacity buffer, where that part alone is sampled
 densely (spacing s) and each sample must have an exact-window bound of at
 least r + s/2. Whatever does not fit the buffer is rejected and flagged. The
 check may reject a free segment; it never accepts a colliding one.
+
+Speed on CPU. Points are handled as separate u (column) and v (row) arrays:
+XLA vectorises [E] arrays well and [E, 2] ones badly. The window test needs
+the occupancy of the (2w + 1)^2 cells around a point; `collision_field`
+packs it, once per map, into one bit mask per cell, so the test is a single
+lookup plus arithmetic (the bits are tested against fixed offsets). Calls
+without a field read the cells one by one; both give the same bits. The
+exact stage runs in chunks, only as many as there are buffered segments.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from .maps import GridMap, world_to_pixel
+from .maps import GridMap
+from .search import _compact
 
 _HALF_DIAGONAL = math.sqrt(2.0) / 2.0
 # Clearance that must be left over beyond r, in cells, so rounding in float32
 # cannot turn "D > r" into a false acceptance.
 _CELL_EPS = 1e-3
+# The packed window mask holds (2w + 1)^2 bits in an int32.
+_MAX_MASK_WINDOW = 2
+# Segments per chunk of the exact stage (at most; fewer for small buffers).
+_EXACT_CHUNK = 512
 
 
 class SegmentCheck(NamedTuple):
@@ -46,56 +62,171 @@ class SegmentCheck(NamedTuple):
     overflow: jax.Array  # [] bool, some segment did not fit the buffer
 
 
-def _cell_coords(grid_map: GridMap, xy: jax.Array) -> jax.Array:
-    """Continuous (column, row) with cell centres at integers."""
-    return world_to_pixel(grid_map, xy)
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class CollisionField:
+    """Per-map lookup tables of the collision checks (`collision_field`).
+
+    Attributes:
+      sdf_cells: [H, W] float32, the signed distance field in cells.
+      mask: [H, W] int32, bit (dr + w) * (2w + 1) + (dc + w) set where the
+        cell at row offset dr, column offset dc is occupied or off the map.
+      window: static half-width w of the mask, in cells.
+    """
+
+    sdf_cells: jax.Array
+    mask: jax.Array
+    window: int = dataclasses.field(metadata=dict(static=True), default=1)
 
 
-def _sdf_cells(grid_map: GridMap) -> jax.Array:
-    """Distance field in cells."""
-    return grid_map.sdf / grid_map.resolution
+def collision_field(grid_map: GridMap, window: int = 1) -> CollisionField:
+    """Precomputes the lookup tables of the checks for one map.
+
+    Build it once per map (or plan) and pass it as `field=` to
+    `certify_segments`, `clearance_lower_bound` or `points_free`; results
+    are the same as without it, only faster for many points. Costs a few
+    passes over the map.
+
+    Args:
+      grid_map: a single map.
+      window: static half-width of the exact window, in cells (<= 2).
+
+    Returns:
+      A `CollisionField`.
+
+    Raises:
+      ValueError: for a window outside [1, 2].
+    """
+    if not 1 <= window <= _MAX_MASK_WINDOW:
+        raise ValueError(
+            f"window={window} must be in [1, {_MAX_MASK_WINDOW}] for a "
+            "collision field"
+        )
+    occ = grid_map.sdf < 0
+    h, w = occ.shape
+    padded = jnp.pad(occ, window, constant_values=True)
+    mask = jnp.zeros((h, w), jnp.int32)
+    bit = 0
+    for dr in range(-window, window + 1):
+        for dc in range(-window, window + 1):
+            shifted = jax.lax.slice(
+                padded,
+                (window + dr, window + dc),
+                (window + dr + h, window + dc + w),
+            )
+            mask = mask | (shifted.astype(jnp.int32) << bit)
+            bit += 1
+    return CollisionField(
+        sdf_cells=grid_map.sdf / grid_map.resolution, mask=mask, window=window
+    )
 
 
-def _gather(field: jax.Array, row: jax.Array, col: jax.Array, fill):
-    """field[row, col], `fill` where the index is off the map."""
-    h, w = field.shape
-    inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
-    value = field[jnp.clip(row, 0, h - 1), jnp.clip(col, 0, w - 1)]
-    return jnp.where(inside, value, fill)
+@functools.cache
+def _fractions(num: int) -> np.ndarray:
+    """`jnp.linspace(0, 1, num)` as a constant: the same float32 values."""
+    if num < 2:
+        return np.zeros((num,), np.float32)
+    # XLA evaluates iota / (num - 1) as iota * (1 / (num - 1)).
+    inv = np.float32(1.0) / np.float32(num - 1)
+    step = np.arange(num - 1, dtype=np.float32) * inv
+    return np.concatenate([step, np.ones((1,), np.float32)])
 
 
-def _sdf_bound_cells(sdf_cells: jax.Array, uv: jax.Array) -> jax.Array:
-    """Distance-field lower bound on D, in cells, at pixel coordinates uv."""
-    h, w = sdf_cells.shape
-    cell = jnp.round(uv)
-    col = jnp.clip(cell[..., 0], 0, w - 1)
-    row = jnp.clip(cell[..., 1], 0, h - 1)
-    offset = jnp.stack([uv[..., 0] - col, uv[..., 1] - row], axis=-1)
-    dist_to_centre = jnp.sqrt(jnp.sum(offset * offset, axis=-1))
-    s = sdf_cells[row.astype(jnp.int32), col.astype(jnp.int32)]
+def _field_for(field, window):
+    """The field if it serves this window, else None (read cell by cell)."""
+    if field is not None and field.window == window:
+        return field
+    return None
+
+
+def _uv(grid_map: GridMap, xy: jax.Array):
+    """Continuous (column, row) with cell centres at integers, as two arrays.
+
+    The arithmetic of `maps.world_to_pixel`, without the [..., 2] stack.
+    """
+    xy = jnp.asarray(xy)
+    xy = xy.astype(jnp.promote_types(xy.dtype, jnp.float32))
+    h = grid_map.sdf.shape[-2]
+    res = grid_map.resolution
+    u = (xy[..., 0] - grid_map.origin[0]) / res - 0.5
+    v = h - 0.5 - (xy[..., 1] - grid_map.origin[1]) / res
+    return u, v
+
+
+def _sdf_cells_at(grid_map, field, row, col):
+    """Distance field in cells at in-range integer cells."""
+    if field is not None:
+        return field.sdf_cells[row, col]
+    return grid_map.sdf[row, col] / grid_map.resolution
+
+
+def _sdf_bound_cells(grid_map, field, u, v):
+    """Distance-field lower bound on D, in cells, at pixel coordinates."""
+    h, w = grid_map.sdf.shape
+    col = jnp.clip(jnp.round(u), 0, w - 1)
+    row = jnp.clip(jnp.round(v), 0, h - 1)
+    du, dv = u - col, v - row
+    dist_to_centre = jnp.sqrt(du * du + dv * dv)
+    s = _sdf_cells_at(
+        grid_map, field, row.astype(jnp.int32), col.astype(jnp.int32)
+    )
     return s - _HALF_DIAGONAL - dist_to_centre
 
 
-def _window_bound_cells(
-    sdf_cells: jax.Array, uv: jax.Array, window: int
-) -> jax.Array:
-    """min(exact distance to occupied squares near uv, window), in cells."""
-    cell = jnp.round(uv).astype(jnp.int32)
-    best = jnp.full(uv.shape[:-1], jnp.float32(window))
-    for dr in range(-window, window + 1):
-        for dc in range(-window, window + 1):
-            row = cell[..., 1] + dr
-            col = cell[..., 0] + dc
-            occupied = _gather(sdf_cells, row, col, -1.0) < 0
-            gap_x = jnp.maximum(jnp.abs(uv[..., 0] - col) - 0.5, 0.0)
-            gap_y = jnp.maximum(jnp.abs(uv[..., 1] - row) - 0.5, 0.0)
-            d = jnp.sqrt(gap_x * gap_x + gap_y * gap_y)
-            best = jnp.where(occupied, jnp.minimum(best, d), best)
-    return best
+def _occupied_at(grid_map, row, col):
+    """True where an integer cell is occupied or off the map."""
+    h, w = grid_map.sdf.shape
+    inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
+    value = grid_map.sdf[jnp.clip(row, 0, h - 1), jnp.clip(col, 0, w - 1)]
+    return ~inside | (value < 0)
+
+
+def _window_bound_cells(grid_map, field, u, v, window):
+    """min(exact distance to occupied squares near (u, v), window), in cells.
+
+    The squared gap to each square of the window is masked by its occupancy
+    bit; one square root of the minimum (sqrt is monotone, so this equals
+    the minimum of the distances).
+    """
+    h, w = grid_map.sdf.shape
+    cu = jnp.round(u).astype(jnp.int32)
+    cv = jnp.round(v).astype(jnp.int32)
+    offsets = range(-window, window + 1)
+    gap_u = [jnp.maximum(jnp.abs(u - (cu + dc)) - 0.5, 0.0) for dc in offsets]
+    gap_v = [jnp.maximum(jnp.abs(v - (cv + dr)) - 0.5, 0.0) for dr in offsets]
+    if field is not None:
+        inside = (cv >= 0) & (cv < h) & (cu >= 0) & (cu < w)
+        bits = field.mask[jnp.clip(cv, 0, h - 1), jnp.clip(cu, 0, w - 1)]
+        # Outside the map the cell itself is an obstacle (all bits set).
+        bits = jnp.where(inside, bits, -1)
+    best = jnp.full(u.shape, jnp.float32(window * window))
+    bit = 0
+    for i, dr in enumerate(offsets):
+        for j, dc in enumerate(offsets):
+            if field is not None:
+                occupied = ((bits >> bit) & 1) == 1
+            else:
+                occupied = _occupied_at(grid_map, cv + dr, cu + dc)
+            d2 = gap_u[j] * gap_u[j] + gap_v[i] * gap_v[i]
+            best = jnp.where(occupied, jnp.minimum(best, d2), best)
+            bit += 1
+    return jnp.sqrt(best)
+
+
+def _bound_cells(grid_map, field, u, v, window):
+    """The better of the two lower bounds, in cells (may be negative)."""
+    return jnp.maximum(
+        _sdf_bound_cells(grid_map, field, u, v),
+        _window_bound_cells(grid_map, field, u, v, window),
+    )
 
 
 def clearance_lower_bound(
-    grid_map: GridMap, xy: jax.Array, window: int = 1
+    grid_map: GridMap,
+    xy: jax.Array,
+    window: int = 1,
+    *,
+    field: CollisionField | None = None,
 ) -> jax.Array:
     """A certified lower bound on the distance from points to obstacles.
 
@@ -106,22 +237,24 @@ def clearance_lower_bound(
       grid_map: a single map.
       xy: [..., 2] world points, metres.
       window: static half-width of the exact window, in cells.
+      field: optional `collision_field(grid_map, window)`, for speed.
 
     Returns:
       [...] float32 metres, at most the true distance (0 inside obstacles
       or off the map, never above the truth).
     """
-    uv = _cell_coords(grid_map, xy)
-    sdf_cells = _sdf_cells(grid_map)
-    bound = jnp.maximum(
-        _sdf_bound_cells(sdf_cells, uv),
-        _window_bound_cells(sdf_cells, uv, window),
-    )
+    u, v = _uv(grid_map, xy)
+    bound = _bound_cells(grid_map, _field_for(field, window), u, v, window)
     return jnp.maximum(bound, 0.0) * grid_map.resolution
 
 
 def points_free(
-    grid_map: GridMap, xy: jax.Array, radius, window: int = 1
+    grid_map: GridMap,
+    xy: jax.Array,
+    radius,
+    window: int = 1,
+    *,
+    field: CollisionField | None = None,
 ) -> jax.Array:
     """True where a disk of `radius` (metres) at xy is certified free.
 
@@ -130,27 +263,14 @@ def points_free(
       xy: [..., 2] world points, metres.
       radius: [] robot radius in metres (traced).
       window: static half-width of the exact window, in cells.
+      field: optional `collision_field(grid_map, window)`, for speed.
 
     Returns:
       [...] bool.
     """
-    bound = clearance_lower_bound(grid_map, xy, window)
+    bound = clearance_lower_bound(grid_map, xy, window, field=field)
     margin = _CELL_EPS * grid_map.resolution
     return jnp.isfinite(xy).all(-1) & (bound > radius + margin)
-
-
-def _trace(sdf_cells, origin_uv, direction, length, radius_cells, steps):
-    """Sphere tracing from origin along direction; returns covered length.
-
-    All points at arc length in [0, t) are certified free, t returned.
-    """
-
-    def body(_, t):
-        p = origin_uv + direction * t[..., None]
-        spare = _sdf_bound_cells(sdf_cells, p) - radius_cells - _CELL_EPS
-        return jnp.minimum(t + jnp.maximum(spare, 0.0), length)
-
-    return jax.lax.fori_loop(0, steps, body, jnp.zeros_like(length))
 
 
 def certify_segments(
@@ -164,6 +284,7 @@ def certify_segments(
     buffer_size: int | None = None,
     window: int = 1,
     active: jax.Array | None = None,
+    field: CollisionField | None = None,
 ) -> SegmentCheck:
     """Certifies straight segments free for a disk robot.
 
@@ -178,6 +299,8 @@ def certify_segments(
       window: static half-width of the exact window, in cells.
       active: optional [E] bool; inactive segments are skipped (not free)
         and take no buffer space.
+      field: optional `collision_field(grid_map, window)`; the same result,
+        faster when many segments are checked.
 
     Returns:
       A `SegmentCheck`. `free` is never True for a segment whose swept disk
@@ -189,56 +312,77 @@ def certify_segments(
     buffer_size = max(1, min(buffer_size, e))
     if active is None:
         active = jnp.ones((e,), bool)
-    sdf_cells = _sdf_cells(grid_map)
+    field = _field_for(field, window)
     r = jnp.asarray(radius, jnp.float32) / grid_map.resolution
-    a = _cell_coords(grid_map, starts)
-    b = _cell_coords(grid_map, ends)
-    delta = b - a
-    length = jnp.sqrt(jnp.sum(delta * delta, axis=-1))
-    direction = delta / jnp.maximum(length, 1e-12)[..., None]
-    finite = jnp.isfinite(a).all(-1) & jnp.isfinite(b).all(-1)
+    # Both ends at once: row 0 the starts, row 1 the ends.
+    u, v = _uv(grid_map, jnp.stack([starts, ends]))
+    d_u, d_v = u[1] - u[0], v[1] - v[0]
+    length = jnp.sqrt(d_u * d_u + d_v * d_v)
+    inv = jnp.maximum(length, 1e-12)
+    dir_u, dir_v = d_u / inv, d_v / inv
+    finite = jnp.all(jnp.isfinite(u) & jnp.isfinite(v), axis=0)
     active = active & finite
     length = jnp.where(active, length, 0.0)
-    direction = jnp.where(active[..., None], direction, 0.0)
-    a = jnp.where(active[..., None], a, 0.0)
-    b = jnp.where(active[..., None], b, 0.0)
 
-    t_fwd = _trace(sdf_cells, a, direction, length, r, trace_steps)
-    t_bwd = _trace(sdf_cells, b, -direction, length, r, trace_steps)
-    traced = t_fwd + t_bwd > length
-    # The uncovered middle part [t_fwd, length - t_bwd].
-    lo = jnp.minimum(t_fwd, length)
-    hi = jnp.maximum(length - t_bwd, lo)
+    # Sphere tracing in from both ends: all points at arc length in
+    # [0, t[0]) from the start and in [0, t[1]) from the end are free.
+    sign = jnp.array([[1.0], [-1.0]], jnp.float32)
+    step_u, step_v = sign * dir_u[None], sign * dir_v[None]
+
+    def advance(_, t):
+        p_u = u + step_u * t
+        p_v = v + step_v * t
+        spare = _sdf_bound_cells(grid_map, field, p_u, p_v) - r - _CELL_EPS
+        return jnp.minimum(t + jnp.maximum(spare, 0.0), length[None])
+
+    t = jax.lax.fori_loop(0, trace_steps, advance, jnp.zeros_like(u))
+    traced = t[0] + t[1] > length
+    # The uncovered middle part [lo, hi] = [t[0], length - t[1]].
+    lo = jnp.minimum(t[0], length)
+    hi = jnp.maximum(length - t[1], lo)
     # A probe of the middle part refutes segments that cross an occupied
     # cell, so they take no buffer space.
-    probe_t = lo[:, None] + (hi - lo)[:, None] * jnp.linspace(0.0, 1.0, 5)[None]
-    probe = a[:, None, :] + direction[:, None, :] * probe_t[..., None]
-    probe_cell = jnp.round(probe).astype(jnp.int32)
-    hits = _gather(sdf_cells, probe_cell[..., 1], probe_cell[..., 0], -1.0) < 0
+    probe_t = lo[:, None] + (hi - lo)[:, None] * _fractions(5)[None]
+    hits = _occupied_at(
+        grid_map,
+        jnp.round(v[0][:, None] + dir_v[:, None] * probe_t).astype(jnp.int32),
+        jnp.round(u[0][:, None] + dir_u[:, None] * probe_t).astype(jnp.int32),
+    )
     refuted = hits.any(-1)
 
-    certified_fast = active & traced
+    certified = active & traced
     need_exact = active & ~traced & ~refuted
     n_exact = jnp.sum(need_exact, dtype=jnp.int32)
-    (idx,) = jnp.nonzero(need_exact, size=buffer_size, fill_value=e)
-    valid_slot = idx < e
-    idx_c = jnp.minimum(idx, e - 1)
-    s_lo, s_hi = lo[idx_c], hi[idx_c]
-    fractions = jnp.linspace(0.0, 1.0, dense_samples)
-    ts = s_lo[:, None] + (s_hi - s_lo)[:, None] * fractions[None]
-    pts = a[idx_c][:, None, :] + direction[idx_c][:, None, :] * ts[..., None]
-    spacing = (s_hi - s_lo) / max(dense_samples - 1, 1)
-    need = r + 0.5 * spacing + _CELL_EPS
-    bound = jnp.maximum(
-        _sdf_bound_cells(sdf_cells, pts),
-        _window_bound_cells(sdf_cells, pts, window),
+    fractions = _fractions(dense_samples)
+    chunk = min(buffer_size, _EXACT_CHUNK)
+    n_chunks = -(-buffer_size // chunk)
+    # The buffer: the first buffer_size segments that need the exact stage
+    # (padded with e to whole chunks).
+    idx = _compact(need_exact, buffer_size, e)
+    idx = jnp.concatenate(
+        [idx, jnp.full((n_chunks * chunk - buffer_size,), e, jnp.int32)]
     )
-    slot_ok = valid_slot & jnp.all(bound >= need[:, None], axis=-1)
-    certified_exact = (
-        jnp.zeros((e,), bool).at[idx].set(slot_ok, mode="drop")
+    seg = jnp.stack([lo, hi, u[0], v[0], dir_u, dir_v])  # [6, E]
+
+    def exact_chunk(i, certified):
+        sel = jax.lax.dynamic_slice(idx, (i * chunk,), (chunk,))
+        s_lo, s_hi, s_u, s_v, s_du, s_dv = seg[:, jnp.minimum(sel, e - 1)]
+        ts = s_lo[:, None] + (s_hi - s_lo)[:, None] * fractions[None]
+        p_u = s_u[:, None] + s_du[:, None] * ts
+        p_v = s_v[:, None] + s_dv[:, None] * ts
+        spacing = (s_hi - s_lo) / max(dense_samples - 1, 1)
+        need = r + 0.5 * spacing + _CELL_EPS
+        bound = _bound_cells(grid_map, field, p_u, p_v, window)
+        ok = jnp.all(bound >= need[:, None], axis=-1)
+        return certified.at[sel].set(ok, mode="drop")
+
+    # Only the chunks that hold buffered segments are checked.
+    used = jnp.minimum(n_exact, buffer_size)
+    certified = jax.lax.fori_loop(
+        0, (used + chunk - 1) // chunk, exact_chunk, certified
     )
     return SegmentCheck(
-        free=certified_fast | certified_exact,
+        free=certified,
         buffered=n_exact,
         overflow=n_exact > buffer_size,
     )

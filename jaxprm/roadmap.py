@@ -28,13 +28,15 @@ counted and flagged (`KNN_OVERFLOW`), never silently approximated.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 
-from .collision import certify_segments
+from .collision import CollisionField, certify_segments, collision_field
 from .maps import GridMap, sdf_at
+from .search import _compact, _cumsum
 
 
 class Roadmap(NamedTuple):
@@ -45,6 +47,10 @@ class Roadmap(NamedTuple):
     nbr: jax.Array  # [N, K] int32 neighbour index, N where absent
     weight: jax.Array  # [N, K] float32 edge weight, inf where absent
     k_node: jax.Array  # [N] int32 connections asked for by each node
+    # The last search on it (None where not kept), for warm starts:
+    cost: jax.Array | None = None  # [N] float32 cost from `source`, inf
+    parent: jax.Array | None = None  # [N] int32 parent towards source, N
+    source: jax.Array | None = None  # [] int32 node searched from (0 or 1)
 
 
 class RoadmapStats(NamedTuple):
@@ -104,8 +110,73 @@ def dynamic_k(h: jax.Array, h_max, k_nb, rule: str) -> jax.Array:
     return jnp.minimum(jnp.maximum(k, floor), k_nb)
 
 
+def _top_k(x: jax.Array, k: int):
+    """`jax.lax.top_k`, kept as XLA's TopK call whatever slices follow.
+
+    Without the barrier, later slices of the result can stop XLA from
+    recognising the top-k pattern, and it falls back to a full sort of
+    every row (several times slower on CPU).
+    """
+    values, indices = jax.lax.top_k(x, k)
+    barrier = jax.lax.optimization_barrier
+    return barrier(values), barrier(indices)
+
+
+def _squared_norm(d: jax.Array) -> jax.Array:
+    """dx * dx + dy * dy of [..., 2] as a reduction.
+
+    XLA on CPU may fuse `a * a + b * b` into a multiply-add, in some
+    fusions and not others; the reduction form is rounded as plain float32
+    arithmetic (numpy's) here, so every search path gets the same bits.
+    """
+    return jnp.sum(d * d, axis=-1)
+
+
+def _dense_rows(xy, valid, rows, n_candidates):
+    """The full N x N search, for the given rows (node indices; None: all)."""
+    n = xy.shape[0]
+    if rows is None:
+        rows = jnp.arange(n)
+        xy_rows, valid_rows = xy, valid
+    else:
+        xy_rows, valid_rows = xy[rows], valid[rows]
+    d2 = _squared_norm(xy_rows[:, None, :] - xy[None, :, :])
+    usable = (
+        valid_rows[:, None]
+        & valid[None, :]
+        & (jnp.arange(n)[None, :] != rows[:, None])
+    )
+    d2 = jnp.where(usable, d2, jnp.inf)
+    neg, idx = _top_k(-d2, n_candidates)
+    present = jnp.isfinite(neg)
+    return (
+        jnp.where(present, idx, n).astype(jnp.int32),
+        jnp.where(present, jnp.sqrt(-neg), jnp.inf),
+    )
+
+
+# Candidates read per node by the blocked search, per wanted candidate.
+_BLOCK_SLOTS_PER_CANDIDATE = 3.2
+# Largest half-width, in cells, of a node's block.
+_MAX_BLOCK_HALF_WIDTH = 12
+# Rows per chunk of the exact fallback.
+_FALLBACK_CHUNK = 32
+
+
 def dense_candidates(xy: jax.Array, valid: jax.Array, n_candidates: int):
-    """The C nearest valid nodes of every node by a full N x N search.
+    """The C nearest valid nodes of every node, exactly.
+
+    The result is that of a full N x N search (`jax.lax.top_k` of minus
+    the squared distances: sorted by distance, ties to the lower index).
+    For larger N it is computed without the N x N matrix: the nodes are
+    bucketed into a uniform grid over their bounding box, each node reads
+    the largest square block of cells around it that holds at most M
+    nodes (a summed-area table of the cell counts picks it), and keeps its
+    C nearest there. Every node outside a block of half-width j cells is
+    more than j cell sides away, so the block's answer is exact when its
+    C-th distance is below that (or the block holds every node) and no two
+    of its first C + 1 distances tie. The few remaining nodes (sparse
+    outliers, ties) are searched in full, in fixed-size chunks.
 
     Args:
       xy: [N, 2] node positions.
@@ -117,15 +188,112 @@ def dense_candidates(xy: jax.Array, valid: jax.Array, n_candidates: int):
       absent).
     """
     n = xy.shape[0]
-    d = xy[:, None, :] - xy[None, :, :]
-    d2 = jnp.sum(d * d, axis=-1)
-    usable = valid[:, None] & valid[None, :] & ~jnp.eye(n, dtype=bool)
+    c = n_candidates
+    m = 8 * math.ceil(_BLOCK_SLOTS_PER_CANDIDATE * (c + 1) / 8)
+    if n <= 2 * m:
+        return _dense_rows(xy, valid, None, c)
+    return _blocked_candidates(xy, valid, c, m)
+
+
+def _blocked_candidates(xy, valid, c, m):
+    """`dense_candidates` by square blocks of a grid; see there."""
+    n = xy.shape[0]
+    side = max(4, math.ceil(2.0 * math.sqrt(n)))
+    j_max = min(_MAX_BLOCK_HALF_WIDTH, side)
+    big = jnp.float32(jnp.inf)
+    lo = jnp.min(jnp.where(valid[:, None], xy, big), axis=0)
+    hi = jnp.max(jnp.where(valid[:, None], xy, -big), axis=0)
+    cell_side = jnp.maximum(jnp.max(hi - lo) / side, 1e-6)
+    # No valid node: any finite frame will do.
+    cell_side = jnp.where(jnp.isfinite(cell_side), cell_side, 1.0)
+    lo = jnp.where(jnp.isfinite(lo), lo, 0.0)
+    k = jnp.floor((xy - lo[None]) / cell_side)
+    k = jnp.where(valid[:, None], jnp.clip(k, 0, side - 1), 0).astype(jnp.int32)
+    cx, cy = k[:, 0], k[:, 1]
+    cell = jnp.where(valid, cy * side + cx, side * side)
+    n_keys = side * side + 1
+    if n_keys * n < 2**31:
+        # One int32 sort of (cell, index) keys: fast on CPU, where argsort
+        # calls a comparator per pair.
+        order = jnp.sort(cell * n + jnp.arange(n, dtype=jnp.int32)) % n
+    else:
+        order = jnp.argsort(cell, stable=True)
+    order = order.astype(jnp.int32)
+    counts = jnp.zeros((n_keys,), jnp.int32).at[cell].add(1)
+    first = jnp.concatenate([jnp.zeros((1,), jnp.int32), _cumsum(counts[:-1])])
+    # Summed-area table of the cell counts, by two triangular products.
+    tri = jnp.tril(jnp.ones((side, side), jnp.float32))
+    grid = counts[:-1].reshape(side, side).astype(jnp.float32)
+    hp = jax.lax.Precision.HIGHEST
+    sat = jnp.dot(jnp.dot(tri, grid, precision=hp), tri.T, precision=hp)
+    table = jnp.pad(sat.astype(jnp.int32), ((1, 0), (1, 0)))
+
+    # The largest half-width j whose block holds at most m nodes.
+    js = jnp.arange(1, j_max + 1, dtype=jnp.int32)[None, :]
+    r0 = jnp.clip(cy[:, None] - js, 0, side - 1)
+    r1 = jnp.clip(cy[:, None] + js, 0, side - 1) + 1
+    c0 = jnp.clip(cx[:, None] - js, 0, side - 1)
+    c1 = jnp.clip(cx[:, None] + js, 0, side - 1) + 1
+    block = table[r1, c1] - table[r0, c1] - table[r1, c0] + table[r0, c0]
+    j = jnp.sum(block <= m, axis=1, dtype=jnp.int32)  # counts grow with j
+    half = jnp.maximum(j, 1)
+
+    # The block is 2j + 1 runs of the sorted order, one per cell row.
+    t = jnp.arange(2 * j_max + 1, dtype=jnp.int32)[None, :]
+    row = cy[:, None] - half[:, None] + t
+    run_ok = (t <= 2 * half[:, None]) & (row >= 0) & (row < side)
+    row = jnp.clip(row, 0, side - 1) * side
+    col0 = jnp.clip(cx - half, 0, side - 1)[:, None]
+    col1 = jnp.clip(cx + half, 0, side - 1)[:, None] + 1
+    begin = first[row + col0]
+    run = jnp.where(run_ok & (j[:, None] > 0), first[row + col1] - begin, 0)
+    runs = 2 * j_max + 1
+    ends = jnp.dot(
+        run.astype(jnp.float32),
+        jnp.triu(jnp.ones((runs, runs), jnp.float32)),
+        precision=hp,
+    ).astype(jnp.int32)
+    total = ends[:, -1]
+    slot = jnp.arange(m, dtype=jnp.int32)
+    which = jnp.sum(ends[:, None, :] <= slot[None, :, None], axis=-1)
+    which = jnp.minimum(which, 2 * j_max)
+    before = jnp.take_along_axis(ends, which, 1) - jnp.take_along_axis(
+        run, which, 1
+    )
+    pos = jnp.take_along_axis(begin, which, 1) + slot[None, :] - before
+    member = slot[None, :] < total[:, None]
+    cand = jnp.where(member, order[jnp.clip(pos, 0, n - 1)], n)
+
+    xy_pad = jnp.concatenate([xy, jnp.zeros((1, 2), xy.dtype)])
+    d2 = _squared_norm(xy[:, None, :] - xy_pad[cand])
+    usable = member & (cand != jnp.arange(n)[:, None]) & valid[:, None]
     d2 = jnp.where(usable, d2, jnp.inf)
-    neg, idx = jax.lax.top_k(-d2, n_candidates)
+    neg, pick = _top_k(-d2, c + 1)
+    idx = jnp.take_along_axis(cand, pick, 1)
     present = jnp.isfinite(neg)
-    return (
-        jnp.where(present, idx, n).astype(jnp.int32),
-        jnp.where(present, jnp.sqrt(-neg), jnp.inf),
+    tie = jnp.any((neg[:, 1:] == neg[:, :-1]) & present[:, 1:], axis=1)
+    reach = half.astype(jnp.float32) * cell_side * (1.0 - 1e-4)
+    covered = jnp.sqrt(-neg[:, c - 1]) < reach
+    n_valid = jnp.sum(valid, dtype=jnp.int32)
+    exact = (j > 0) & ~tie & (covered | (total == n_valid))
+    out_idx = jnp.where(present[:, :c], idx[:, :c], n).astype(jnp.int32)
+    out_dist = jnp.where(present[:, :c], jnp.sqrt(-neg[:, :c]), jnp.inf)
+
+    # The rest by the full search, only as many chunks as needed.
+    redo = valid & ~exact
+    n_redo = jnp.sum(redo, dtype=jnp.int32)
+    chunk = _FALLBACK_CHUNK
+    rows = _compact(redo, -(-n // chunk) * chunk, n)
+
+    def full_search(i, out):
+        sel = jax.lax.dynamic_slice(rows, (i * chunk,), (chunk,))
+        got = _dense_rows(xy, valid, jnp.minimum(sel, n - 1), c)
+        return tuple(
+            o.at[sel].set(g, mode="drop") for o, g in zip(out, got, strict=True)
+        )
+
+    return jax.lax.fori_loop(
+        0, (n_redo + chunk - 1) // chunk, full_search, (out_idx, out_dist)
     )
 
 
@@ -158,7 +326,7 @@ def _grid_level(xy, valid, n_candidates, cell, table, capacity):
     diff = xy_pad[cand] - xy[:, None, :]
     d2 = jnp.where(self_or_absent, jnp.inf, jnp.sum(diff * diff, axis=-1))
     d2 = jnp.where(valid[:, None], d2, jnp.inf)
-    neg, pick = jax.lax.top_k(-d2, n_candidates)
+    neg, pick = _top_k(-d2, n_candidates)
     idx = jnp.take_along_axis(cand, pick, axis=1)
     present = jnp.isfinite(neg)
     dist = jnp.where(present, jnp.sqrt(-neg), jnp.inf)
@@ -234,7 +402,7 @@ def select_neighbors(
     h_pad = jnp.concatenate([h, jnp.zeros((1,), h.dtype)])
     score = cand_dist + score_weight * jnp.abs(h_pad[cand] - h[:, None])
     score = jnp.where(jnp.isfinite(cand_dist), score, jnp.inf)
-    neg, pick = jax.lax.top_k(-score, k_max)
+    neg, pick = _top_k(-score, k_max)
     nbr = jnp.take_along_axis(cand, pick, axis=1)
     keep = jnp.isfinite(neg) & (jnp.arange(k_max)[None, :] < k_node[:, None])
     return jnp.where(keep, nbr, n).astype(jnp.int32), pick.astype(jnp.int32)
@@ -249,10 +417,16 @@ def clearance_potential(grid_map: GridMap, a: jax.Array, b: jax.Array):
     Returns:
       [...] dimensionless potential in (0, 1]; 1 next to obstacles.
     """
-    pts = jnp.stack([a, 0.5 * (a + b), b], axis=-2)
-    d = sdf_at(grid_map, pts)
+    return _mean3(*(_phi(grid_map, p) for p in (a, 0.5 * (a + b), b)))
+
+
+def _phi(grid_map: GridMap, xy: jax.Array) -> jax.Array:
     res = grid_map.resolution
-    return jnp.mean(res / jnp.maximum(d, res), axis=-1)
+    return res / jnp.maximum(sdf_at(grid_map, xy), res)
+
+
+def _mean3(x, y, z):
+    return (x + y + z) / 3.0
 
 
 def certify_edges(
@@ -266,8 +440,13 @@ def certify_edges(
     dense_samples: int,
     buffer_size: int,
     window: int,
+    field: CollisionField | None = None,
 ):
     """Certifies every neighbour-table edge and weighs the free ones.
+
+    Args:
+      field: optional `collision.collision_field(grid_map, window)`; built
+        here when not given (once per call: pass it to reuse it).
 
     Returns:
       (weight [N, K] float32, inf where absent or not certified,
@@ -275,11 +454,14 @@ def certify_edges(
     """
     n, k = nbr.shape
     present = nbr < n
+    xy_pad = jnp.concatenate([xy, jnp.zeros((1, 2), xy.dtype)])
     a = jnp.broadcast_to(xy[:, None, :], (n, k, 2)).reshape(-1, 2)
-    b = jnp.concatenate([xy, jnp.zeros((1, 2), xy.dtype)])[nbr].reshape(-1, 2)
+    b = xy_pad[nbr].reshape(-1, 2)
     length = jnp.sqrt(jnp.sum((b - a) ** 2, axis=-1))
     # Coincident nodes would give zero-weight edges and parent cycles.
     present = present.reshape(-1) & (length > 1e-3 * grid_map.resolution)
+    if field is None and window <= 2:
+        field = collision_field(grid_map, window)
     check = certify_segments(
         grid_map,
         a,
@@ -290,8 +472,18 @@ def certify_edges(
         buffer_size=buffer_size,
         window=window,
         active=present,
+        field=field,
     )
-    weight = length * (1.0 + mu * clearance_potential(grid_map, a, b))
+    # phi at the nodes once, at the midpoints per edge.
+    phi_node = jnp.concatenate(
+        [_phi(grid_map, xy), jnp.ones((1,), jnp.float32)]
+    )
+    phi = _mean3(
+        jnp.broadcast_to(phi_node[:n, None], (n, k)).reshape(-1),
+        _phi(grid_map, 0.5 * (a + b)),
+        phi_node[nbr].reshape(-1),
+    )
+    weight = length * (1.0 + mu * phi)
     weight = jnp.where(check.free, weight, jnp.inf)
     return weight.reshape(n, k), check
 

@@ -1,23 +1,36 @@
 """Graph search as a fixed-size Bellman relaxation (paper II.C(2)).
 
 The roadmap is an [N, K] neighbour table (sentinel N for an absent edge)
-with weights (inf where absent); every entry is an undirected edge. Each
-sweep relaxes every edge in both directions at once: a gather for v -> u and
-a scatter-min for u -> v. A*-style pruning drops a relaxation whose value
-plus eta times the heuristic cannot beat the goal's current cost, so with an
-admissible heuristic and eta = 1 the goal's cost is optimal, and with
-eta > 1 it is at most eta times optimal (weighted A*). The canonical loop::
+with weights (inf where absent); every entry is an undirected edge. A
+sweep relaxes every edge in both directions. A*-style pruning drops a
+relaxation whose value plus eta times the heuristic cannot beat the goal's
+current cost, so with an admissible heuristic and eta = 1 the goal's cost is
+optimal, and with eta > 1 it is at most eta times optimal (weighted A*). The
+canonical loop::
 
     g = inf; g[S] = 0
     while something changed and sweeps < max_sweeps:
-        g = min(g, relax_all_edges(g))
+        for each block of nodes, in order (alternating direction):
+            g[block] = min(g[block], relax_edges_into(block, g))
+
+How it runs fast on a CPU. Each node pulls from a symmetric table: its own
+K slots plus the slots of the edges other nodes list towards it (a reverse
+table built once per call by one integer sort, with an exact overflow list
+for the rare node that has more in-edges than the table holds). A sweep is
+then gathers only, no scatter. The nodes are visited in blocks, in order of
+decreasing heuristic (far from the target first; by index without one),
+forwards and backwards on alternate sweeps, each block reading the costs the
+blocks before it just wrote (block Gauss-Seidel): a cost travels along many
+edges per sweep instead of one, so a few sweeps replace dozens. With at
+most one block (N <= the block size) this is the plain Jacobi sweep.
 
 A node's parent is updated whenever its cost improves, to the neighbour that
 gave the improvement (the smallest index on ties); with positive weights the
-parent pointers never form a cycle. Pruning by an inadmissible heuristic can
-leave a node's cost above the sum along its parent chain (an upstream node
-improved later and the update was pruned); the planner therefore measures
-the extracted path itself.
+parent pointers never form a cycle. Without pruning the costs equal
+Dijkstra's (any order of relaxations converges to them). Pruning by an
+inadmissible heuristic can leave a node's cost above the sum along its
+parent chain (an upstream node improved later and the update was pruned);
+the planner therefore measures the extracted path itself.
 The search is discrete; no gradient flows through it.
 """
 
@@ -27,6 +40,49 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
+
+
+def _cumsum(x: jax.Array) -> jax.Array:
+    """Inclusive prefix sum of a 1-D int32 array of small counts.
+
+    By products with triangular 0/1 matrices, blocked (exact in float32
+    below 2^24). XLA on CPU turns `jnp.cumsum` into a scan of many small
+    kernels, slow to compile; this is one or two matrix products.
+    """
+    e = x.shape[0]
+    block = 256
+    hp = jax.lax.Precision.HIGHEST
+    if e <= block:
+        tri = np.triu(np.ones((e, e), np.float32))
+        return jnp.dot(x.astype(jnp.float32), tri, precision=hp).astype(
+            jnp.int32
+        )
+    nb = -(-e // block)
+    rows = jnp.pad(x, (0, nb * block - e)).reshape(nb, block)
+    tri = np.triu(np.ones((block, block), np.float32))
+    within = jnp.dot(rows.astype(jnp.float32), tri, precision=hp).astype(
+        jnp.int32
+    )
+    totals = within[:, -1]
+    offsets = _cumsum(totals) - totals
+    return (within + offsets[:, None]).reshape(-1)[:e]
+
+
+def _compact(mask: jax.Array, size: int, fill: int) -> jax.Array:
+    """`jnp.nonzero(mask, size=size, fill_value=fill)[0]` of a 1-D mask.
+
+    The same indices (increasing, then `fill`), from `_cumsum` and one
+    scatter: fewer kernels to compile than `jnp.nonzero`.
+    """
+    e = mask.shape[0]
+    rank = _cumsum(mask.astype(jnp.int32)) - 1
+    at = jnp.where(mask & (rank < size), rank, size)
+    return (
+        jnp.full((size,), fill, jnp.int32)
+        .at[at]
+        .set(jnp.arange(e, dtype=jnp.int32), mode="drop")
+    )
 
 
 class SearchResult(NamedTuple):
@@ -46,50 +102,130 @@ class Path(NamedTuple):
     overflow: jax.Array  # [] bool, the path did not fit the capacity
 
 
-def _relax_once(g, parent, nbr, weight, heuristic, eta, target):
-    """One Jacobi sweep over every edge in both directions.
+# Nodes per block of the Gauss-Seidel sweep: blocks = ceil(N / this), at
+# most _MAX_BLOCKS.
+_BLOCK_NODES = 16
+_MAX_BLOCKS = 64
 
-    Returns the new costs and parents; a node's parent changes only when its
-    cost improves, to the smallest-index neighbour giving the new cost. With
-    `heuristic` None nothing is pruned.
+
+class _Table(NamedTuple):
+    """The symmetric pull table in visiting order (see `_pull_table`)."""
+
+    src: jax.Array  # [M, W] int32 source position (M: none)
+    orig: jax.Array  # [M, W] int32 source node index (N: none)
+    weight: jax.Array  # [M, W] float32 (inf: none)
+    first: jax.Array  # [M + 1] int32 start of each position's in-edges
+    n_in: jax.Array  # [M] int32 in-edges of each position
+    edge_src: jax.Array  # [N * K + 1] int32 in-edges sorted by target:
+    edge_orig: jax.Array  # source position, source node index,
+    edge_weight: jax.Array  # weight (the last entry is "none")
+    layers: jax.Array  # [] int32 layers of in-edges beyond the table
+
+
+def _sort_order(key: jax.Array, bound: int) -> jax.Array:
+    """argsort of int32 keys in [0, bound), stable, by one int32 sort.
+
+    Packs (key, index) into one int32 where it fits: XLA sorts a single
+    int32 array fast on CPU, while argsort calls a comparator per pair.
     """
-    n = g.shape[0]
-    if heuristic is None:
-        bound = jnp.float32(jnp.inf)
-        heuristic = jnp.zeros_like(g)
-    else:
-        bound = g[target]
-    g_pad = jnp.concatenate([g, jnp.full((1,), jnp.inf, g.dtype)])
-    # v -> u: gather the neighbour's cost.
-    pull = g_pad[nbr] + weight  # [N, K]
-    pull = jnp.where(pull + eta * heuristic[:, None] < bound, pull, jnp.inf)
-    pull_best = jnp.min(pull, axis=1)
-    pull_from = jnp.min(
-        jnp.where(pull == pull_best[:, None], nbr, n), axis=1
-    ).astype(jnp.int32)
-    improved = pull_best < g
-    best = jnp.where(improved, pull_best, g)
-    parent = jnp.where(improved, pull_from, parent)
-    # u -> v: push this node's cost to the neighbour.
-    push = g[:, None] + weight
-    h_pad = jnp.concatenate([heuristic, jnp.zeros((1,), heuristic.dtype)])
-    push = jnp.where(push + eta * h_pad[nbr] < bound, push, jnp.inf)
-    flat_nbr, flat_push = nbr.reshape(-1), push.reshape(-1)
-    pushed = best.at[flat_nbr].min(flat_push, mode="drop")
-    pushed_pad = jnp.concatenate([pushed, jnp.full((1,), jnp.inf, g.dtype)])
-    winner = (flat_push == pushed_pad[flat_nbr]) & (flat_nbr < n)
-    sources = jnp.repeat(jnp.arange(n, dtype=jnp.int32), nbr.shape[1])
-    push_from = (
-        jnp.full((n,), n, jnp.int32)
-        .at[flat_nbr]
-        .min(jnp.where(winner, sources, n), mode="drop")
+    n = key.shape[0]
+    if bound * n < 2**31:
+        return (jnp.sort(key * n + jnp.arange(n, dtype=jnp.int32)) % n).astype(
+            jnp.int32
+        )
+    return jnp.argsort(key, stable=True).astype(jnp.int32)
+
+
+def _visit_order(priority: jax.Array) -> jax.Array:
+    """Node indices by decreasing priority (ties and non-finite: by index).
+
+    The order only sets how fast the sweeps converge, never the result, so
+    the priority is quantised to fit the packed sort.
+    """
+    n = priority.shape[0]
+    levels = max(1, min(2**20, (2**31 - 1) // max(n, 1)))
+    ok = jnp.isfinite(priority)
+    hi = jnp.max(jnp.where(ok, priority, -jnp.inf))
+    lo = jnp.min(jnp.where(ok, priority, jnp.inf))
+    span = jnp.where(hi > lo, hi - lo, 1.0)
+    q = jnp.floor((hi - priority) / span * (levels - 1))
+    q = jnp.where(ok, jnp.clip(q, 0, levels - 1), levels - 1)
+    return _sort_order(q.astype(jnp.int32), levels)
+
+
+def _pull_table(nbr, weight, order, m, reverse_width):
+    """Forward plus reverse slots of every node, rows in visiting order.
+
+    Row p lists the edges into node order[p]: its own K slots, then up to
+    `reverse_width` slots that other nodes list towards it (found by one
+    sort of the slots by target). A slot whose reverse is already one of
+    the target's own slots (same source, same weight) is left out: it
+    would relax the same thing twice. In-edges beyond the width stay in
+    the sorted list, and are relaxed in layers of `reverse_width` (none
+    in most roadmaps).
+    """
+    n, k = nbr.shape
+    e = n * k
+    pos_of = (
+        jnp.full((n + 1,), m, jnp.int32)
+        .at[order]
+        .set(jnp.arange(n, dtype=jnp.int32))
     )
-    by_push = pushed < best
-    parent = jnp.where(by_push, jnp.minimum(push_from, n), parent)
-    # On an exact tie between pull and push keep the smaller index.
-    tie = (pushed == best) & improved & (push_from < parent)
-    parent = jnp.where(tie, push_from, parent)
-    return pushed, parent
+    nbr_pad = jnp.concatenate([nbr, jnp.full((1, k), n, nbr.dtype)])
+    w_pad = jnp.concatenate([weight, jnp.full((1, k), jnp.inf, weight.dtype)])
+    u = jnp.arange(n, dtype=nbr.dtype)[:, None, None]
+    mirrored = jnp.any(
+        (nbr_pad[nbr] == u) & (w_pad[nbr] == weight[..., None]), axis=-1
+    )
+    usable = (nbr < n) & jnp.isfinite(weight) & ~mirrored
+    # Targets as positions; m for none, sorted to the end.
+    target = jnp.where(usable, pos_of[jnp.minimum(nbr, n)], m).reshape(-1)
+    edge = _sort_order(target, m + 1)
+    n_in = jnp.zeros((m + 1,), jnp.int32).at[target].add(1)[:m]
+    first = jnp.concatenate([jnp.zeros((1,), jnp.int32), _cumsum(n_in)])
+    edge_orig = jnp.concatenate([edge // k, jnp.array([n], jnp.int32)])
+    flat_w = jnp.concatenate([weight.reshape(-1), jnp.array([jnp.inf])])
+    edge_weight = jnp.concatenate(
+        [flat_w[edge], jnp.array([jnp.inf], jnp.float32)]
+    )
+    edge_orig = jnp.where(jnp.isfinite(edge_weight), edge_orig, n)
+    table_rows = _in_edge_layer(
+        first, n_in, edge_orig, edge_weight, 0, reverse_width, e
+    )
+    fwd_orig = jnp.pad(
+        jnp.where(nbr < n, nbr, n)[order],
+        ((0, m - n), (0, 0)),
+        constant_values=n,
+    )
+    fwd_w = jnp.pad(
+        weight[order], ((0, m - n), (0, 0)), constant_values=jnp.inf
+    )
+    orig = jnp.concatenate([fwd_orig, table_rows[0]], axis=1)
+    w = jnp.concatenate([fwd_w, table_rows[1]], axis=1)
+    max_in = jnp.max(n_in)
+    layers = jnp.maximum(max_in - 1, 0) // reverse_width
+    return _Table(
+        src=pos_of[orig],
+        orig=orig,
+        weight=w,
+        first=first,
+        n_in=n_in,
+        edge_src=pos_of[edge_orig],
+        edge_orig=edge_orig,
+        edge_weight=edge_weight,
+        layers=layers.astype(jnp.int32),
+    )
+
+
+def _in_edge_layer(first, n_in, edge_orig, edge_weight, layer, width, e):
+    """In-edges [layer * width, (layer + 1) * width) of every position.
+
+    Returns (orig [M, width], weight [M, width]); N / inf where absent.
+    """
+    r = layer * width + jnp.arange(width, dtype=jnp.int32)[None, :]
+    held = r < n_in[:, None]
+    at = jnp.where(held, first[:-1, None] + r, e)
+    return edge_orig[at], edge_weight[at]
 
 
 def relax(
@@ -100,6 +236,9 @@ def relax(
     heuristic: jax.Array | None = None,
     eta=1.0,
     max_sweeps: int | None = None,
+    *,
+    priority: jax.Array | None = None,
+    g_init: jax.Array | None = None,
 ) -> SearchResult:
     """Single-source shortest paths by capped Bellman relaxation.
 
@@ -113,35 +252,163 @@ def relax(
         (zeros still prune nodes costlier than the target).
       eta: [] heuristic weight >= 1 (traced).
       max_sweeps: static cap on sweeps (default N - 1, always enough).
+      priority: optional [N] float32 visiting order, largest first (default
+        the heuristic; by index without one). It changes only how many
+        sweeps are needed, never the costs: pass the distance to the target
+        when searching without a heuristic (classical PRM).
+      g_init: optional [N] float32 warm start: upper bounds on the costs
+        (inf where unknown; the source is set to 0). The result is the
+        cold-start one only when every finite g_init[v] is at least the
+        cost of some path from the source to v in this roadmap (e.g. old
+        costs after edges were only added, or whose parent chain is intact
+        with no heavier edge); a value below that can persist. Default
+        None: the cold start, bit for bit.
 
     Returns:
       `SearchResult`. Without pruning, `cost` equals Dijkstra's distances.
+      `parent[v]` is the neighbour u minimising cost[u] + w(u, v) (the
+      smallest index on ties; N for the source and unreached nodes), so
+      along every parent chain the costs fall strictly, the chain ends at
+      the source and its length is at most cost[v].
     """
-    n = nbr.shape[0]
+    n, k = nbr.shape
     if max_sweeps is None:
         max_sweeps = max(n - 1, 1)
-    weight = jnp.where(nbr < n, weight, jnp.inf)
-    g0 = jnp.full((n,), jnp.inf, jnp.float32).at[source].set(0.0)
-    parent0 = jnp.full((n,), n, jnp.int32)
+    nbr = nbr.astype(jnp.int32)
+    weight = jnp.where(nbr < n, weight, jnp.inf).astype(jnp.float32)
     eta = jnp.asarray(eta, jnp.float32)
+    n_blocks = min(_MAX_BLOCKS, max(1, -(-n // _BLOCK_NODES)))
+    block = -(-n // n_blocks)
+    m = block * n_blocks
+    if heuristic is None:
+        prune_h = jnp.zeros((n,), jnp.float32)
+    else:
+        prune_h = jnp.asarray(heuristic, jnp.float32)
+    if priority is None:
+        priority = heuristic
+    if priority is None:
+        order = jnp.arange(n, dtype=jnp.int32)
+    else:
+        order = _visit_order(jnp.asarray(priority, jnp.float32))
+    table = _pull_table(nbr, weight, order, m, k)
+    e = n * k
+    h_pos = jnp.pad(prune_h[order], (0, m - n))
+    pos_of = (
+        jnp.zeros((n,), jnp.int32).at[order].set(jnp.arange(n, dtype=jnp.int32))
+    )
+    src_pos = pos_of[source]
+    dst_pos = pos_of[target]
+    width = table.src.shape[1]
+
+    def bound_of(g):
+        if heuristic is None:
+            return jnp.float32(jnp.inf)
+        return g[dst_pos]
+
+    def relax_block(b, g, bound, enabled):
+        start = b * block
+        src = jax.lax.dynamic_slice(table.src, (start, 0), (block, width))
+        w = jax.lax.dynamic_slice(table.weight, (start, 0), (block, width))
+        hb = jax.lax.dynamic_slice(h_pos, (start,), (block,))
+        old = jax.lax.dynamic_slice(g, (start,), (block,))
+        pull = g[src] + w
+        keep = pull + eta * hb[:, None] < bound
+        best = jnp.min(jnp.where(keep, pull, jnp.inf), axis=1)
+        new = jnp.where(enabled, jnp.minimum(best, old), old)
+        return jax.lax.dynamic_update_slice(g, new, (start,))
+
+    def relax_layer(layer, g, bound, enabled):
+        r = (layer + 1) * k + jnp.arange(k, dtype=jnp.int32)[None, :]
+        held = r < table.n_in[:, None]
+        at = jnp.where(held, table.first[:-1, None] + r, e)
+        pull = g[table.edge_src[at]] + table.edge_weight[at]
+        keep = pull + eta * h_pos[:, None] < bound
+        best = jnp.min(jnp.where(keep, pull, jnp.inf), axis=1)
+        new = jnp.where(enabled, jnp.minimum(best, g[:m]), g[:m])
+        return g.at[:m].set(new)
+
+    def sweep(g, forward, enabled):
+        """One pass over all blocks, then over the extra in-edge layers."""
+        bound = bound_of(g)
+        before = g
+        g = jax.lax.fori_loop(
+            0,
+            n_blocks,
+            lambda i, g: relax_block(
+                i if forward else n_blocks - 1 - i, g, bound, enabled
+            ),
+            g,
+        )
+        g = jax.lax.fori_loop(
+            0,
+            table.layers,
+            lambda i, g: relax_layer(i, g, bound, enabled),
+            g,
+        )
+        return g, jnp.any(g < before)
 
     def cond(state):
-        _, _, changed, sweeps = state
+        _, changed, sweeps = state
         return changed & (sweeps < max_sweeps)
 
     def body(state):
-        g, parent, _, sweeps = state
-        g_new, parent = _relax_once(
-            g, parent, nbr, weight, heuristic, eta, target
-        )
-        return g_new, parent, jnp.any(g_new < g), sweeps + 1
+        g, _, sweeps = state
+        g, changed = sweep(g, True, jnp.array(True))
+        return g, changed, sweeps + 1
 
-    g, parent, changed, sweeps = jax.lax.while_loop(
-        cond, body, (g0, parent0, jnp.array(True), jnp.int32(0))
+    # Position m holds inf for the "none" slots.
+    g0 = jnp.full((m + 1,), jnp.inf, jnp.float32).at[src_pos].set(0.0)
+    if g_init is not None:
+        warm = jnp.asarray(g_init, jnp.float32)[order]
+        warm = jnp.pad(warm, (0, m + 1 - n), constant_values=jnp.inf)
+        g0 = jnp.minimum(g0, warm).at[src_pos].set(0.0)
+    g, changed, sweeps = jax.lax.while_loop(
+        cond, body, (g0, jnp.array(True), jnp.int32(0))
     )
+    parent = _parents(g, table, src_pos, n, m, k, e)
     return SearchResult(
-        cost=g, parent=parent, sweeps=sweeps, converged=~changed
+        cost=g[pos_of],
+        parent=parent[pos_of],
+        sweeps=sweeps,
+        converged=~changed,
     )
+
+
+def _best_of(via, orig, n):
+    """Row minima of via and the smallest orig attaining each."""
+    best = jnp.min(via, axis=1)
+    frm = jnp.min(jnp.where(via == best[:, None], orig, n), axis=1)
+    return best, frm
+
+
+def _parents(g, table, src_pos, n, m, k, e):
+    """Each reached node's best neighbour: argmin of g(u) + w(u, v).
+
+    The smallest node index among ties; N for the source and unreached
+    nodes. Then g(parent) + w <= g(v) along every chain, so chains are
+    acyclic (w > 0), end at the source and cost at most g(v).
+    """
+    best, frm = _best_of(g[table.src] + table.weight, table.orig, n)
+
+    def layer(i, state):
+        best, frm = state
+        r = (i + 1) * k + jnp.arange(k, dtype=jnp.int32)[None, :]
+        held = r < table.n_in[:, None]
+        at = jnp.where(held, table.first[:-1, None] + r, e)
+        b2, f2 = _best_of(
+            g[table.edge_src[at]] + table.edge_weight[at],
+            table.edge_orig[at],
+            n,
+        )
+        frm = jnp.where(
+            b2 < best, f2, jnp.where(b2 == best, jnp.minimum(frm, f2), frm)
+        )
+        return jnp.minimum(best, b2), frm
+
+    best, frm = jax.lax.fori_loop(0, table.layers, layer, (best, frm))
+    reached = jnp.isfinite(g[:m]) & jnp.isfinite(best)
+    not_source = jnp.arange(m) != src_pos
+    return jnp.where(reached & not_source, frm, n).astype(jnp.int32)
 
 
 def extract_path(
@@ -165,7 +432,9 @@ def extract_path(
     def step(node, _):
         return parent_pad[node], node
 
-    last, backward = jax.lax.scan(step, jnp.int32(target), None, length=capacity)
+    last, backward = jax.lax.scan(
+        step, jnp.int32(target), None, length=capacity
+    )
     # backward[i] is the i-th node from the target; the source ends it.
     is_source = backward == source
     reached = jnp.any(is_source)
