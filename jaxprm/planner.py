@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from . import metrics, roadmap, search, smoothing
+from . import metrics, roadmap, search, sharding, smoothing
 from .collision import certify_segments
 from .maps import GridMap, stack_maps
 from .sampling import sample_nodes
@@ -357,6 +357,8 @@ def shortcut_path(
     count: jax.Array,
     radius,
     config: PlannerConfig,
+    *,
+    field=None,
 ):
     """Redundant node removal (paper II.C(3).1) by certified shortcuts.
 
@@ -370,6 +372,8 @@ def shortcut_path(
       count: [] valid entries.
       radius: [] robot radius, metres.
       config: static configuration.
+      field: optional `collision.collision_field(grid_map, config.window)`
+        (the same result, faster).
 
     Returns:
       (points [P, 2], count []) of the shortcut path.
@@ -394,6 +398,7 @@ def shortcut_path(
             buffer_size=p,
             window=config.window,
             active=later,
+            field=field,
         )
         ok = check.free & later
         best = jnp.max(jnp.where(ok, idx, current + 1))
@@ -492,8 +497,7 @@ def _lazy_weights(xy, nbr, resolution):
     """Edge lengths of a roadmap that is not collision-checked yet."""
     n = nbr.shape[0]
     xy_pad = jnp.concatenate([xy, jnp.zeros((1, 2), xy.dtype)])
-    d = xy_pad[nbr] - xy[:, None, :]
-    length = jnp.sqrt(jnp.sum(d * d, axis=-1))
+    length = roadmap.segment_length(xy[:, None, :], xy_pad[nbr])
     ok = (nbr < n) & (length > 1e-3 * resolution)
     return jnp.where(ok, length, jnp.inf)
 
@@ -758,7 +762,16 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
         path=final_points,
         path_count=jnp.where(success, final_count, 0),
         roadmap=(
-            roadmap.Roadmap(xy, valid, nbr, weight, k_node)
+            roadmap.Roadmap(
+                xy,
+                valid,
+                nbr,
+                weight,
+                k_node,
+                found.cost,
+                found.parent,
+                jnp.int32(0),
+            )
             if config.keep_roadmap
             else None
         ),
@@ -1072,6 +1085,7 @@ def plan_batch(
     score_weight=0.5,
     cell_size=None,
     smoothing_weights=None,
+    mesh=None,
 ) -> PlanResult:
     """Plans B problems in one compiled call.
 
@@ -1096,7 +1110,13 @@ def plan_batch(
         sampling density).
       smoothing_weights: (w1, w2, w3) of Eq. 2 for the smoother (default
         `smoothing.DEFAULT_WEIGHTS`), each >= 0.
-      Each keyword parameter is a scalar or a length-B array; all traced.
+      Each keyword parameter above is a scalar or a length-B array; all
+        traced.
+      mesh: where to run: None (every device of this process), a 1-D
+        `jax.sharding.Mesh` or a list of devices. With several devices the
+        batch is split over them (`jaxprm.sharding`; padded to a multiple
+        of the device count, the padding dropped) and the map replicated;
+        the results equal those of one device.
 
     Returns:
       `PlanResult` with a leading axis B. A problem whose start or goal is
@@ -1122,7 +1142,29 @@ def plan_batch(
         cell_size=cell_size,
         smoothing_weights=smoothing_weights,
     )
-    return _plan_jit(keys, grid_map, s, g, params, config, map_axis)
+    return _run_batch(keys, grid_map, s, g, params, config, map_axis, mesh)
+
+
+def _run_batch(keys, grid_map, starts, goals, params, config, map_axis, mesh):
+    """Runs prepared inputs on one device or sharded over a mesh."""
+    mesh = sharding.as_mesh(mesh)
+    if mesh.size == 1:
+        with jax.default_device(mesh.devices.flat[0]):
+            return _plan_jit(
+                keys, grid_map, starts, goals, params, config, map_axis
+            )
+    batch = starts.shape[0]
+    size = sharding.padded_size(batch, mesh.size)
+    inputs = sharding.pad_batch((keys, starts, goals, params), batch, size)
+    if map_axis is not None:
+        grid_map = sharding.pad_batch(grid_map, batch, size)
+    keys, starts, goals, params = sharding.place(inputs, mesh, split=True)
+    grid_map = sharding.place(grid_map, mesh, split=map_axis is not None)
+    run = sharding.sharded_batch_function(
+        _plan_vmapped, mesh, map_axis, (config, map_axis)
+    )
+    out = run(keys, grid_map, starts, goals, params)
+    return sharding.unpad_batch(out, batch)
 
 
 def _check_endpoint(name, xy, occ, res, origin, radius):

@@ -506,24 +506,70 @@ def _trend(series, stem, trend, xs, panels):
     return fig
 
 
+def expand_results(results) -> list[Path]:
+    """Results files from files and sweep folders.
+
+    A folder stands for its ``results.csv`` and those of its per-process
+    shards (``process-*-of-*/results.csv``, see `sweep.process_folder`).
+
+    Raises:
+      FileNotFoundError: for a path that does not exist, or a folder
+        without results.
+    """
+    items = [results] if isinstance(results, str | os.PathLike) else results
+    paths: list[Path] = []
+    for item in map(Path, items):
+        if not item.is_dir():
+            if not item.exists():
+                raise FileNotFoundError(f"{item}: no such results file")
+            paths.append(item)
+            continue
+        found = (
+            [item / sweep.RESULTS_NAME]
+            if (item / sweep.RESULTS_NAME).is_file()
+            else []
+        )
+        found += sorted(
+            item.glob(f"process-*-of-*/{sweep.RESULTS_NAME}"),
+            key=lambda p: p.parent.name.split("-")[1].zfill(8),
+        )
+        if not found:
+            raise FileNotFoundError(
+                f"{item}: no {sweep.RESULTS_NAME} and no process-*-of-* "
+                "shards in this folder"
+            )
+        paths.extend(found)
+    return paths
+
+
 def write_report(results, out_dir=None, maps=None) -> list[Path]:
     """Writes ``table.md`` and the figures for one or more results files.
 
     Args:
-      results: a results CSV or a list of them (merged, de-duplicated).
-      out_dir: output folder (default: the first file's folder).
+      results: a results CSV, a sweep folder (its results and per-process
+        shards, see `expand_results`) or a list of them; merged and
+        de-duplicated. With more than one file the merged rows are also
+        written to ``merged.csv``.
+      out_dir: output folder (default: the folder given, or the folder
+        that holds all the files).
       maps: as in `make_figures`.
 
     Returns:
       The files written, ``table.md`` first.
     """
-    paths = [results] if isinstance(results, str | os.PathLike) else results
-    paths = [Path(p) for p in paths]
+    items = [results] if isinstance(results, str | os.PathLike) else results
+    paths = expand_results(items)
     if not paths:
         raise ValueError("no results files given")
-    out_dir = Path(out_dir) if out_dir is not None else paths[0].parent
-    rows = merge_results(paths)
+    if out_dir is None:
+        if len(items) == 1 and Path(items[0]).is_dir():
+            out_dir = Path(items[0])
+        else:
+            out_dir = Path(os.path.commonpath([p.parent for p in paths]))
+    out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    merged = out_dir / "merged.csv" if len(paths) > 1 else None
+    rows = merge_results(paths, out=merged)
     sources = ", ".join(f"`{p}`" for p in paths)
     text = (
         f"# Sweep summary\n\nResults: {sources} ({len(rows)} plans).\n\n"
@@ -534,7 +580,8 @@ def write_report(results, out_dir=None, maps=None) -> list[Path]:
     )
     table = out_dir / "table.md"
     sweep._atomic_write(table, text.encode("utf-8"))
-    return [table, *make_figures(paths, out_dir, maps)]
+    extra = [merged] if merged is not None else []
+    return [table, *extra, *make_figures(paths, out_dir, maps)]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

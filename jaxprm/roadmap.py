@@ -132,6 +132,17 @@ def _squared_norm(d: jax.Array) -> jax.Array:
     return jnp.sum(d * d, axis=-1)
 
 
+def segment_length(a: jax.Array, b: jax.Array) -> jax.Array:
+    """|b - a| of [..., 2] points, with the same bits in every batch shape.
+
+    The squares are rounded before they are added: the barrier keeps XLA
+    from contracting them into a multiply-add in some batch shapes and not
+    in others, so an edge weight does not depend on how a batch is split.
+    """
+    squares = jax.lax.optimization_barrier((b - a) * (b - a))
+    return jnp.sqrt(squares[..., 0] + squares[..., 1])
+
+
 def _dense_rows(xy, valid, rows, n_candidates):
     """The full N x N search, for the given rows (node indices; None: all)."""
     n = xy.shape[0]
@@ -457,7 +468,7 @@ def certify_edges(
     xy_pad = jnp.concatenate([xy, jnp.zeros((1, 2), xy.dtype)])
     a = jnp.broadcast_to(xy[:, None, :], (n, k, 2)).reshape(-1, 2)
     b = xy_pad[nbr].reshape(-1, 2)
-    length = jnp.sqrt(jnp.sum((b - a) ** 2, axis=-1))
+    length = segment_length(a, b)
     # Coincident nodes would give zero-weight edges and parent cycles.
     present = present.reshape(-1) & (length > 1e-3 * grid_map.resolution)
     if field is None and window <= 2:

@@ -50,6 +50,16 @@ others): measured by compiling ahead of time, or, where the planner offers
 no ahead-of-time hook, as the first call's time minus a second timed call
 of the same chunk.
 
+Devices and processes. Each chunk is sharded over the process's devices
+(`plan_batch(..., mesh=...)`; default all of them), which changes no
+result. With several processes (`jaxprm sweep --distributed`, which calls
+`jax.distributed.initialize`), process i of n plans the rows at positions
+i, i + n, i + 2n, ... of every static configuration and writes them to its
+own folder `DIR/process-i-of-n/` (its own results file, lock and paths);
+the chunk size is that of a single-process run, so every row is planned by
+the same compiled program either way. `jaxprm report DIR` (or the shard
+files) merges the shards into `DIR/merged.csv`.
+
 Bitwise reproducibility. A resumed sweep plans its remaining rows in the
 same chunks and batch size as an uninterrupted one, so its results are
 identical. Another `chunk_size` compiles another batch size, and XLA may
@@ -79,7 +89,7 @@ import jax
 import numpy as np
 import yaml
 
-from . import planner
+from . import planner, sharding
 from .map_files import load_map, reference_problem
 from .planner import PlannerConfig, Status, plan_batch
 
@@ -873,12 +883,15 @@ def _batch_inputs(rows, default_width: bool):
     return starts, goals, keys, params
 
 
-def _aot_compile(grid_map, starts, goals, keys, config, params):
+def _aot_compile(grid_map, starts, goals, keys, config, params, mesh=None):
     """Compiles the planner's batch function ahead of time.
 
     Returns the seconds it took, or None where the planner offers no
-    ahead-of-time hook (then the caller times a first call instead).
+    ahead-of-time hook or the batch is sharded over several devices (then
+    the caller times a first call instead).
     """
+    if sharding.as_mesh(mesh).size > 1:
+        return None
     jitted = getattr(planner, "_plan_jit", None)
     prepare = getattr(planner, "prepare_batch", None)
     if jitted is None or prepare is None or not hasattr(jitted, "lower"):
@@ -952,18 +965,22 @@ class _Store:
         write_results(self.path, self.header, self.rows)
 
 
-def _plan_chunk(grid_map, group: _Group, rows, batch: int, compile_key):
+def _plan_chunk(
+    grid_map, group: _Group, rows, batch: int, compile_key, mesh=None
+):
     """Plans one chunk (padded to `batch`); returns output rows."""
     n_real = len(rows)
     padded = rows + [rows[-1]] * (batch - n_real)
     starts, goals, keys, params = _batch_inputs(padded, group.default_width)
     call = lambda: jax.device_get(  # noqa: E731
-        plan_batch(grid_map, starts, goals, keys, group.config, **params)
+        plan_batch(
+            grid_map, starts, goals, keys, group.config, mesh=mesh, **params
+        )
     )
     compile_s = 0.0
     if compile_key not in _COMPILED:
         compile_s = _aot_compile(
-            grid_map, starts, goals, keys, group.config, params
+            grid_map, starts, goals, keys, group.config, params, mesh
         )
         if compile_s is None:
             t0 = time.perf_counter()
@@ -1004,18 +1021,38 @@ def _plan_chunk(grid_map, group: _Group, rows, batch: int, compile_key):
     return out, metrics, paths
 
 
-def run_sweep(spec: SweepSpec, *, progress: bool = True) -> Path:
+def process_folder(out, process_index: int, process_count: int) -> Path:
+    """Where process i of n writes: `out` itself when n is 1."""
+    if process_count == 1:
+        return Path(out)
+    return Path(out) / f"process-{process_index}-of-{process_count}"
+
+
+def run_sweep(
+    spec: SweepSpec,
+    *,
+    progress: bool = True,
+    process_index: int = 0,
+    process_count: int = 1,
+    mesh=None,
+) -> Path:
     """Runs (or resumes) a sweep; returns the path of its results.csv.
 
-    Rows already in `DIR/results.csv` are skipped; the others are planned
+    Rows already in the results file are skipped; the others are planned
     chunk by chunk, each chunk written atomically as it finishes.
 
     Args:
       spec: what to run.
       progress: show a tqdm progress bar with an ETA on stderr.
+      process_index, process_count: this process's share of the rows
+        (every `process_count`-th row of each configuration, starting at
+        `process_index`), written to `process_folder(...)`.
+      mesh: devices each chunk is sharded over, as in `plan_batch`
+        (default: all of this process's devices).
 
     Returns:
-      `Path(spec.out) / "results.csv"`.
+      `process_folder(spec.out, process_index, process_count) /
+      "results.csv"`.
 
     Raises:
       ValueError: for a bad spec (unknown method or option, bad values), a
@@ -1027,7 +1064,18 @@ def run_sweep(spec: SweepSpec, *, progress: bool = True) -> Path:
     from tqdm import tqdm
 
     spec.check()
-    folder = Path(spec.out)
+    if not (
+        isinstance(process_count, int)
+        and isinstance(process_index, int)
+        and process_count >= 1
+        and 0 <= process_index < process_count
+    ):
+        raise ValueError(
+            f"process_index={process_index!r} must be in [0, "
+            f"process_count={process_count!r}) and process_count >= 1"
+        )
+    mesh = sharding.as_mesh(mesh)
+    folder = process_folder(spec.out, process_index, process_count)
     folder.mkdir(parents=True, exist_ok=True)
     with _lock(folder):
         # Temporary files of a killed run (never read: replaced atomically).
@@ -1045,7 +1093,11 @@ def run_sweep(spec: SweepSpec, *, progress: bool = True) -> Path:
         if spec.save_paths:
             store.paths.mkdir(exist_ok=True)
         pending = [
-            [r for r in g.rows if r[KEY_COLUMN] not in store.done]
+            [
+                r
+                for r in g.rows[process_index::process_count]
+                if r[KEY_COLUMN] not in store.done
+            ]
             for g in groups
         ]
         total = sum(len(p) for p in pending)
@@ -1081,7 +1133,7 @@ def run_sweep(spec: SweepSpec, *, progress: bool = True) -> Path:
                 for i in range(0, len(todo), batch):
                     rows = todo[i : i + batch]
                     out, metrics, paths = _plan_chunk(
-                        grid_map, group, rows, batch, key
+                        grid_map, group, rows, batch, key, mesh
                     )
                     store.check_metrics(metrics)
                     if spec.save_paths:
@@ -1168,6 +1220,30 @@ def _add_sweep_args(p: argparse.ArgumentParser) -> None:
         help="do not store each row's path",
     )
     a("--no-progress", action="store_true", help="no progress bar")
+    a(
+        "--distributed",
+        action="store_true",
+        help="one of several processes: jax.distributed.initialize(), then "
+        "plan this process's share of the rows",
+    )
+    a(
+        "--coordinator",
+        metavar="HOST:PORT",
+        help="coordinator address (default: $JAX_COORDINATOR_ADDRESS or the "
+        "cluster's, e.g. SLURM)",
+    )
+    a(
+        "--num-processes",
+        type=int,
+        metavar="N",
+        help="process count (default: $JAX_NUM_PROCESSES or the cluster's)",
+    )
+    a(
+        "--process-id",
+        type=int,
+        metavar="I",
+        help="this process's index (default: $JAX_PROCESS_ID or the cluster's)",
+    )
 
 
 def spec_from_args(args: argparse.Namespace) -> SweepSpec:
@@ -1219,10 +1295,77 @@ def _one_line(e: BaseException) -> str:
     return " ".join(str(e).split()) or type(e).__name__
 
 
+def _env_int(name: str) -> int | None:
+    text = os.environ.get(name)
+    if text is None or text == "":
+        return None
+    try:
+        return int(text)
+    except ValueError:
+        raise ValueError(f"${name}={text!r} must be an integer") from None
+
+
+def init_distributed(
+    coordinator: str | None = None,
+    num_processes: int | None = None,
+    process_id: int | None = None,
+) -> tuple[int, int]:
+    """`jax.distributed.initialize` with flags, then environment variables.
+
+    Unset values come from $JAX_COORDINATOR_ADDRESS, $JAX_NUM_PROCESSES
+    and $JAX_PROCESS_ID, or else from JAX's cluster detection (SLURM,
+    Open MPI, ...). Returns (process index, process count).
+
+    Raises:
+      ValueError: for bad values or when the cluster cannot be joined.
+    """
+    coordinator = coordinator or os.environ.get("JAX_COORDINATOR_ADDRESS")
+    if num_processes is None:
+        num_processes = _env_int("JAX_NUM_PROCESSES")
+    if process_id is None:
+        process_id = _env_int("JAX_PROCESS_ID")
+    if num_processes is not None and num_processes < 1:
+        raise ValueError(f"--num-processes={num_processes} must be >= 1")
+    if process_id is not None and num_processes is not None:
+        if not 0 <= process_id < num_processes:
+            raise ValueError(
+                f"--process-id={process_id} must be in [0, {num_processes})"
+            )
+    try:
+        jax.distributed.initialize(
+            coordinator_address=coordinator,
+            num_processes=num_processes,
+            process_id=process_id,
+        )
+    except (RuntimeError, ValueError) as e:
+        raise ValueError(
+            f"cannot join the distributed run: {_one_line(e)}"
+        ) from None
+    return jax.process_index(), jax.process_count()
+
+
 def _sweep_handler(args: argparse.Namespace) -> int:
     try:
         spec = spec_from_args(args)
-        path = run_sweep(spec, progress=not args.no_progress)
+        index, count = 0, 1
+        if getattr(args, "distributed", False):
+            index, count = init_distributed(
+                args.coordinator, args.num_processes, args.process_id
+            )
+        elif any(
+            getattr(args, name, None) is not None
+            for name in ("coordinator", "num_processes", "process_id")
+        ):
+            raise ValueError(
+                "--coordinator, --num-processes and --process-id need "
+                "--distributed"
+            )
+        path = run_sweep(
+            spec,
+            progress=not args.no_progress,
+            process_index=index,
+            process_count=count,
+        )
     except (ValueError, FileNotFoundError) as e:
         print(f"jaxprm: error: {_one_line(e)}", file=sys.stderr)
         return 2
@@ -1251,7 +1394,13 @@ def _report_handler(args: argparse.Namespace) -> int:
 
 def add_report_args(p: argparse.ArgumentParser) -> None:
     """The `report` subcommand's arguments."""
-    p.add_argument("results", nargs="+", metavar="RESULTS.csv")
+    p.add_argument(
+        "results",
+        nargs="+",
+        metavar="RESULTS",
+        help="results.csv files or sweep folders (with their per-process "
+        "shards)",
+    )
     p.add_argument(
         "--out",
         metavar="DIR",

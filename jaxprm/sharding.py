@@ -1,0 +1,130 @@
+"""Sharding a batch of plans over devices with `jax.sharding`.
+
+The batch axis is split over a 1-D device mesh (axis name "batch") with
+`jax.shard_map`: every device runs the same compiled per-problem function
+on its slice of the batch, with no communication between devices, and the
+map is replicated (or split with the batch when there is one map per
+problem). A batch that is not a multiple of the device count is padded by
+repeating its last problem; the padding is dropped from the results. Each
+problem's result depends only on its own inputs, so a sharded run returns
+exactly what the unsharded one does.
+
+Several processes (`jax.distributed.initialize`) each shard their own
+problems over their local devices; see `jaxprm.sweep` for how a sweep
+splits its rows between processes.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Sequence
+
+import jax
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+BATCH_AXIS = "batch"
+
+
+def batch_mesh(devices: Sequence[jax.Device] | None = None) -> Mesh:
+    """A 1-D mesh named "batch" over `devices`.
+
+    Args:
+      devices: the devices to use (default: every device this process can
+        address, which is all of `jax.devices()` in a single process).
+
+    Raises:
+      ValueError: for an empty device list, repeated devices, or a device
+        of another process.
+    """
+    if devices is None:
+        devices = jax.local_devices()
+    devices = list(devices)
+    if not devices:
+        raise ValueError("batch_mesh needs at least one device")
+    if len(set(devices)) != len(devices):
+        raise ValueError(f"batch_mesh got a device twice: {devices}")
+    me = jax.process_index()
+    foreign = [d for d in devices if d.process_index != me]
+    if foreign:
+        raise ValueError(
+            f"devices {foreign} belong to another process; a plan batch is "
+            "sharded over this process's devices (jax.local_devices())"
+        )
+    return Mesh(np.array(devices), (BATCH_AXIS,))
+
+
+def as_mesh(mesh) -> Mesh:
+    """`mesh` as a 1-D batch mesh: None (all local devices), a `Mesh`
+    with one axis, or a sequence of devices.
+
+    Raises:
+      ValueError: for a mesh with more than one axis or anything else.
+    """
+    if mesh is None:
+        return batch_mesh()
+    if isinstance(mesh, Mesh):
+        if len(mesh.axis_names) != 1:
+            raise ValueError(
+                f"mesh must have one axis (the batch), got axes "
+                f"{mesh.axis_names}"
+            )
+        return batch_mesh(list(mesh.devices.flat))
+    if isinstance(mesh, Sequence) and all(
+        isinstance(d, jax.Device) for d in mesh
+    ):
+        return batch_mesh(mesh)
+    raise ValueError(
+        f"mesh must be None, a jax.sharding.Mesh or a list of devices, "
+        f"got {mesh!r}"
+    )
+
+
+def padded_size(batch: int, n_devices: int) -> int:
+    """The smallest multiple of `n_devices` that is >= `batch`."""
+    return -(-batch // n_devices) * n_devices
+
+
+def pad_batch(tree, batch: int, size: int):
+    """Pads every leaf's leading axis from `batch` to `size` by repeating
+    the last entry (a valid problem, so the padding plans normally)."""
+    if size == batch:
+        return tree
+    take = np.minimum(np.arange(size), batch - 1)
+    return jax.tree.map(lambda x: x[take], tree)
+
+
+def unpad_batch(tree, batch: int):
+    """The first `batch` entries of every leaf (None leaves stay None)."""
+    return jax.tree.map(lambda x: x[:batch], tree)
+
+
+@functools.cache
+def sharded_batch_function(fn, mesh: Mesh, map_axis, static: tuple):
+    """jit(shard_map(fn)) over the batch axis of `mesh`.
+
+    `fn(keys, grid_map, starts, goals, params, *static)` must be a batched
+    function of per-problem leading axes whose outputs all have the batch
+    axis first. The map is replicated when `map_axis` is None.
+    """
+    batched = PartitionSpec(BATCH_AXIS)
+    map_spec = PartitionSpec() if map_axis is None else batched
+
+    def local(keys, grid_map, starts, goals, params):
+        return fn(keys, grid_map, starts, goals, params, *static)
+
+    return jax.jit(
+        jax.shard_map(
+            local,
+            mesh=mesh,
+            in_specs=(batched, map_spec, batched, batched, batched),
+            out_specs=batched,
+            check_vma=False,
+        )
+    )
+
+
+def place(tree, mesh: Mesh, split: bool):
+    """Puts `tree` on the mesh: split along the batch axis, or replicated."""
+    spec = PartitionSpec(BATCH_AXIS) if split else PartitionSpec()
+    return jax.device_put(tree, NamedSharding(mesh, spec))

@@ -1,0 +1,213 @@
+"""Sharding over devices and processes: results equal the unsharded run."""
+
+import csv
+import os
+import socket
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+from jaxprm import sharding
+from jaxprm.sweep import KEY_COLUMN, RUN_COLUMNS
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# Runs in a fresh interpreter with 4 emulated CPU devices: plans 7 problems
+# (not a multiple of 4) on one device and sharded over four, with one
+# replicated map and with a list of maps (split with the batch), and
+# compares every result field bit for bit.
+SHARDED_SCRIPT = textwrap.dedent(
+    """
+    import jax, numpy as np
+    from jaxprm import GridMap, PlannerConfig, plan_batch
+
+    assert len(jax.devices()) == 4, jax.devices()
+    occ = np.zeros((24, 24), bool)
+    occ[12, :17] = True
+    one_map = GridMap.from_occupancy(occ)
+    other = GridMap.from_occupancy(np.flipud(occ))
+    cfg = PlannerConfig(n_nodes=64, k_max=6, method="prm", smoothing="none")
+    b = 7
+    rng = np.random.default_rng(3)
+    starts = np.array([2.0, 2.0]) + rng.uniform(0, 2, (b, 2))
+    goals = np.array([21.0, 21.0]) - rng.uniform(0, 2, (b, 2))
+    keys = jax.random.split(jax.random.key(5), b)
+    radius = rng.uniform(0.1, 0.4, b)
+
+    def same(a, b):
+        fields = []
+        for name in a._fields:
+            x, y = getattr(a, name), getattr(b, name)
+            if x is None:
+                assert y is None, name
+                continue
+            for u, v in zip(jax.tree.leaves(x), jax.tree.leaves(y)):
+                u, v = np.asarray(u), np.asarray(v)
+                assert u.shape == v.shape, (name, u.shape, v.shape)
+                if not np.array_equal(u, v, equal_nan=True):
+                    fields.append(name)
+        assert not fields, fields
+
+    for maps in (one_map, [one_map, other] * 3 + [other]):
+        single = plan_batch(maps, starts, goals, keys, cfg, radius=radius,
+                            mesh=jax.devices()[:1])
+        sharded = plan_batch(maps, starts, goals, keys, cfg, radius=radius)
+        assert len(sharded.success.sharding.device_set) == 4
+        single, sharded = jax.device_get((single, sharded))
+        assert sharded.success.shape == (b,)
+        assert single.success.sum() >= 4, single.success
+        same(single, sharded)
+    print("identical")
+    """
+)
+
+
+def _env(**extra):
+    env = dict(os.environ)
+    env.pop("XLA_FLAGS", None)
+    env.update(extra)
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
+def test_sharded_batch_equals_single_device():
+    out = subprocess.run(
+        [sys.executable, "-c", SHARDED_SCRIPT],
+        env=_env(XLA_FLAGS="--xla_force_host_platform_device_count=4"),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "identical" in out.stdout
+
+
+def test_padding_repeats_the_last_problem_and_is_dropped():
+    tree = (np.arange(5), np.arange(10).reshape(5, 2))
+    padded = sharding.pad_batch(tree, 5, 8)
+    np.testing.assert_array_equal(padded[0], [0, 1, 2, 3, 4, 4, 4, 4])
+    np.testing.assert_array_equal(padded[1][5:], [[8, 9]] * 3)
+    back = sharding.unpad_batch(padded, 5)
+    np.testing.assert_array_equal(back[1], tree[1])
+    assert sharding.padded_size(5, 4) == 8
+    assert sharding.padded_size(8, 4) == 8
+    assert sharding.padded_size(1, 3) == 3
+
+
+def test_mesh_arguments():
+    mesh = sharding.as_mesh(None)
+    assert mesh.axis_names == (sharding.BATCH_AXIS,)
+    assert mesh.size == len(jax.local_devices())
+    assert sharding.as_mesh(jax.devices()[:1]).size == 1
+    with pytest.raises(ValueError, match="twice"):
+        sharding.batch_mesh([jax.devices()[0]] * 2)
+    with pytest.raises(ValueError, match="at least one device"):
+        sharding.batch_mesh([])
+    two_axes = jax.sharding.Mesh(
+        np.array(jax.devices()[:1]).reshape(1, 1), ("a", "b")
+    )
+    with pytest.raises(ValueError, match="one axis"):
+        sharding.as_mesh(two_axes)
+    with pytest.raises(ValueError, match="mesh must be"):
+        sharding.as_mesh("gpu")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _rows(path: Path) -> dict[str, dict[str, str]]:
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len({r[KEY_COLUMN] for r in rows}) == len(rows)
+    return {
+        r[KEY_COLUMN]: {k: v for k, v in r.items() if k not in RUN_COLUMNS}
+        for r in rows
+    }
+
+
+def test_two_process_sweep_merges_to_the_single_process_rows(tmp_path):
+    """Two processes on loopback (jax.distributed), then `jaxprm report`."""
+    sweep_args = [
+        "--map", str(ROOT / "maps/narrow_passage.yaml"),
+        "--methods", "prm",
+        "--nodes", "64",
+        "--k", "6",
+        "--seeds", "5",
+        "--chunk-size", "4",
+        "--option", "smoothing=none",
+        "--no-progress",
+    ]  # fmt: skip
+    cache = str(tmp_path / "cache")
+    port = _free_port()
+    procs = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "jaxprm.sweep",
+                *sweep_args,
+                "--out",
+                str(tmp_path / "dist"),
+                "--compile-cache",
+                cache,
+                "--distributed",
+                "--coordinator",
+                f"127.0.0.1:{port}",
+                "--num-processes",
+                "2",
+                "--process-id",
+                str(i),
+            ],  # fmt: skip
+            env=_env(),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for i in range(2)
+    ]
+    for p in procs:
+        _, err = p.communicate(timeout=600)
+        assert p.returncode == 0, err[-3000:]
+    single = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "jaxprm.sweep",
+            *sweep_args,
+            "--out",
+            str(tmp_path / "single"),
+            "--compile-cache",
+            cache,
+        ],  # fmt: skip
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert single.returncode == 0, single.stderr[-3000:]
+    shards = [
+        _rows(tmp_path / f"dist/process-{i}-of-2/results.csv") for i in range(2)
+    ]
+    assert shards[0] and shards[1]
+    assert not set(shards[0]) & set(shards[1])
+
+    report = subprocess.run(
+        [sys.executable, "-m", "jaxprm.report", str(tmp_path / "dist")],
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert report.returncode == 0, report.stderr[-3000:]
+    merged = _rows(tmp_path / "dist/merged.csv")
+    expected = _rows(tmp_path / "single/results.csv")
+    assert len(expected) == 5
+    assert merged == expected
