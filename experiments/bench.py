@@ -58,6 +58,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 HERE = Path(__file__).resolve().parent
+# The baselines return shortcut (OMPL: simplified) roadmap paths, so jaxprm
+# is timed without its gradient smoother (timed by bench_smoothing.py).
+SMOOTHING = "none"
 if str(HERE) not in sys.path:
     sys.path.insert(0, str(HERE))
 
@@ -256,6 +259,7 @@ def worker_jaxprm(spec: dict) -> dict:
         n_nodes=spec["n_nodes"],
         k_max=spec["k"],
         method=spec["method"],
+        smoothing=spec.get("smoothing", SMOOTHING),
         **extra,
     )
     batch = spec["batch"]
@@ -554,7 +558,10 @@ def worker_profile(spec: dict) -> dict:
     _, start, goal = load_problem(spec["map"])
     grid_map = load_map(spec["map"])
     config = planner.PlannerConfig(
-        n_nodes=spec["n_nodes"], k_max=spec["k"], method=spec["method"]
+        n_nodes=spec["n_nodes"],
+        k_max=spec["k"],
+        method=spec["method"],
+        smoothing=spec.get("smoothing", SMOOTHING),
     )
     if config.select != "free":
         return dict(kind="profile", error="only select='free' is profiled")
@@ -910,6 +917,9 @@ def render_markdown(report: dict) -> str:
         "",
         "## Speed, amortised per plan",
         "",
+        f"jaxprm runs with `smoothing={SMOOTHING!r}` (certified shortcut "
+        "paths, as the baselines return; the gradient smoother is timed by "
+        "`experiments/bench_smoothing.py`). "
         "First call = compile + one run"
         + (
             " (**persistent compilation cache on**: cache loads)"

@@ -62,11 +62,12 @@ def test_path_cost_matches_and_chain_is_valid(seed):
         return
     # Sum the weights along the chain, each edge looked up in either table.
     total = np.float32(0.0)
-    for u, v in zip(nodes[:-1], nodes[1:]):
+    for u, v in zip(nodes[:-1], nodes[1:], strict=True):
         w_uv = weight[u][nbr[u] == v]
         w_vu = weight[v][nbr[v] == u]
-        total = np.float32(total + min(w_uv.min(initial=np.inf),
-                                       w_vu.min(initial=np.inf)))
+        total = np.float32(
+            total + min(w_uv.min(initial=np.inf), w_vu.min(initial=np.inf))
+        )
     np.testing.assert_allclose(total, ref[1], rtol=1e-5)
     np.testing.assert_allclose(float(res.cost[1]), ref[1], rtol=1e-5)
 
@@ -97,7 +98,7 @@ def test_unreachable_and_overflow():
     n = 11
     nbr = np.full((n, 1), n, np.int32)
     chain = [0, 2, 3, 4, 5, 6, 7, 8, 9, 1]
-    for a, b in zip(chain[:-1], chain[1:]):
+    for a, b in zip(chain[:-1], chain[1:], strict=True):
         nbr[a, 0] = b
     weight = np.where(nbr < n, 1.0, np.inf).astype(np.float32)
     res = search.relax(jnp.asarray(nbr), jnp.asarray(weight), 0, 1)
@@ -123,3 +124,43 @@ def test_eager_equals_jit():
         eager = search.relax(*args)
     np.testing.assert_array_equal(eager.cost, jitted.cost)
     np.testing.assert_array_equal(eager.parent, jitted.parent)
+
+
+def test_hub_with_many_in_edges_and_a_visiting_order():
+    """In-edges beyond the pull table's width (relaxed in extra layers) and
+    a heuristic visiting order still give Dijkstra's costs and parents."""
+    rng = np.random.default_rng(11)
+    nbr, weight = random_graph(rng, n=200, k=4, p_missing=0.2)
+    nbr[1:, 0] = 7  # every node lists node 7: in-degree ~200 >> width 4
+    weight[1:, 0] = rng.uniform(0.1, 5.0, size=199)
+    h = rng.uniform(0.0, 0.05, size=200).astype(np.float32)  # admissible
+    res = jax.jit(search.relax, static_argnums=(2, 3))(
+        jnp.asarray(nbr), jnp.asarray(weight), 0, 1, jnp.asarray(h)
+    )
+    free = jax.jit(search.relax, static_argnums=(2, 3))(
+        jnp.asarray(nbr), jnp.asarray(weight), 0, 1, None, 1.0, None,
+        priority=jnp.asarray(h),
+    )  # fmt: skip
+    ref = scipy_costs(nbr, weight, 0)
+    got = np.asarray(free.cost, np.float64)
+    assert np.array_equal(np.isfinite(got), np.isfinite(ref))
+    fin = np.isfinite(ref)
+    np.testing.assert_allclose(got[fin], ref[fin], rtol=1e-5)
+    # Admissible pruning keeps the target's cost.
+    np.testing.assert_allclose(float(res.cost[1]), ref[1], rtol=1e-5)
+    # Each parent attains its node's cost through a real edge.
+    parent = np.asarray(free.parent)
+    w_of = {}
+    for u in range(200):
+        for j in range(4):
+            v = nbr[u, j]
+            if v < 200:
+                key = (min(u, v), max(u, v))
+                w_of[key] = min(w_of.get(key, np.inf), float(weight[u, j]))
+    for v in np.nonzero(fin)[0]:
+        if v == 0:
+            assert parent[v] == 200
+            continue
+        u = parent[v]
+        edge = w_of[(min(u, v), max(u, v))]
+        np.testing.assert_allclose(got[u] + edge, got[v], rtol=1e-5)
