@@ -29,6 +29,13 @@ class CliError(ValueError):
     """A problem with the command line, reported in one line."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, but usage errors are one line (no usage block), status 2."""
+
+    def error(self, message):
+        self.exit(2, f"jaxprm: error: {message} (see: {self.prog} --help)\n")
+
+
 def _default_map() -> Path:
     if DEFAULT_MAP.exists():
         return DEFAULT_MAP
@@ -158,7 +165,7 @@ def cmd_render(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="jaxprm",
         description="JAX-vectorised batch A*-PRM path planner",
     )
@@ -202,8 +209,9 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.handler(args) or 0)
-    except (ValueError, FileNotFoundError, OSError) as err:
-        print(f"jaxprm: error: {err}", file=sys.stderr)
+    except (ValueError, FileNotFoundError, OSError, MemoryError) as err:
+        text = " ".join(str(err).split()) or type(err).__name__
+        print(f"jaxprm: error: {text}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("jaxprm: interrupted", file=sys.stderr)

@@ -499,6 +499,14 @@ def _is_number(x) -> bool:
     return isinstance(x, int | float) and not isinstance(x, bool)
 
 
+def _finite(x) -> bool:
+    """math.isfinite, False (not OverflowError) for ints beyond float."""
+    try:
+        return math.isfinite(x)
+    except OverflowError:
+        return False
+
+
 def _fmt_number(x) -> str:
     return repr(int(x)) if float(x).is_integer() else repr(float(x))
 
@@ -541,7 +549,7 @@ def _parse_pixel(path: Path, name: str, value) -> tuple[float, float]:
         not isinstance(value, list | tuple)
         or len(value) != 2
         or not all(_is_number(v) for v in value)
-        or not all(math.isfinite(v) for v in value)
+        or not all(_finite(v) for v in value)
     ):
         raise ValueError(
             f"{path}: {name} must be [column, row], two finite numbers, got "
@@ -613,7 +621,7 @@ def _read_ros_yaml(path: Path) -> _RosMeta:
         raise ValueError(
             f"{path}: resolution must be a number, got {resolution!r}"
         )
-    if not math.isfinite(resolution) or resolution <= 0:
+    if not _finite(resolution) or resolution <= 0:
         raise ValueError(
             f"{path}: resolution={resolution!r} must be finite and > 0"
         )
@@ -623,7 +631,7 @@ def _read_ros_yaml(path: Path) -> _RosMeta:
         not isinstance(origin, list)
         or len(origin) not in (2, 3)
         or not all(_is_number(v) for v in origin)
-        or not all(math.isfinite(v) for v in origin)
+        or not all(_finite(v) for v in origin)
     ):
         raise ValueError(
             f"{path}: origin must be [x, y, yaw], finite numbers, got "

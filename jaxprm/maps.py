@@ -134,6 +134,8 @@ def check_resolution(resolution) -> float:
     """Returns `resolution` as a float, or raises if it is not finite > 0."""
     try:
         value = float(resolution)
+    except OverflowError:  # an int beyond float range
+        value = math.inf
     except (TypeError, ValueError):
         raise ValueError(
             f"resolution must be a number, got {resolution!r}"
@@ -146,7 +148,7 @@ def check_resolution(resolution) -> float:
 def check_origin(origin) -> tuple[float, float]:
     """Returns `origin` as (x, y), or raises if it is not two finite floats."""
     try:
-        values = [float(v) for v in origin]
+        values = [_to_float(v) for v in origin]
     except (TypeError, ValueError):
         raise ValueError(
             f"origin must be two numbers (x, y), got {origin!r}"
@@ -156,6 +158,13 @@ def check_origin(origin) -> tuple[float, float]:
     if not all(math.isfinite(v) for v in values[:2]):
         raise ValueError(f"origin={origin!r} must be finite")
     return values[0], values[1]
+
+
+def _to_float(v) -> float:
+    try:
+        return float(v)
+    except OverflowError:  # an int beyond float range
+        return math.inf
 
 
 def _row_distance(target: jax.Array, sentinel: int) -> jax.Array:

@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from . import metrics, roadmap, search, sharding, smoothing
+from . import metrics, resources, roadmap, search, sharding, smoothing
 from .collision import certify_segments
 from .maps import GridMap, stack_maps
 from .sampling import sample_nodes
@@ -42,6 +42,8 @@ SMOOTHERS = ("gradient", "bspline", "none")
 NEIGHBOR_SEARCHES = ("auto", "dense", "grid")
 # Below this many nodes the dense N x N neighbour search is the faster one.
 DENSE_LIMIT = 4096
+# Start and goal closer than this many cells count as equal (invalid goal).
+MIN_SEPARATION_CELLS = 1e-3
 
 
 class Status(enum.IntFlag):
@@ -297,13 +299,14 @@ class PlanResult(NamedTuple):
 
     success: jax.Array  # bool, a certified path from start to goal
     status: jax.Array  # uint16, `Status` bits
-    cost: jax.Array  # float32, roadmap path cost g(G) (inf if none)
+    # float32, the search's g(G), inf if none (eta > 1: may exceed the path's)
+    cost: jax.Array
     raw_length: jax.Array  # float32 metres, roadmap path length
     length: jax.Array  # float32 metres, final (returned) path length
     shortcut_length: jax.Array  # float32 metres, after node removal
     smoothness: jax.Array  # float32 deg/m of the final path
     raw_smoothness: jax.Array  # float32 deg/m of the roadmap path
-    min_clearance: jax.Array  # float32 metres, certified lower bound
+    min_clearance: jax.Array  # float32 metres, over samples of the path
     max_curvature: jax.Array  # float32 1/m of the final path
     clearance_ok: jax.Array  # bool, min_clearance >= 0.5 m (paper III.A)
     curvature_ok: jax.Array  # bool, max_curvature < 0.3 1/m (paper III.A)
@@ -583,6 +586,13 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
     astar = config.method == "astar-prm"
     start = start.astype(jnp.float32)
     goal = goal.astype(jnp.float32)
+    # A non-finite endpoint is flagged invalid; a finite stand-in keeps NaN
+    # and inf out of every returned array.
+    start_finite = jnp.all(jnp.isfinite(start))
+    goal_finite = jnp.all(jnp.isfinite(goal))
+    anchor = grid_map.origin.astype(jnp.float32)
+    start = jnp.where(start_finite, start, anchor)
+    goal = jnp.where(goal_finite, goal, anchor)
     frac = params.corridor_fraction if astar else jnp.float32(0.0)
     nodes = sample_nodes(
         key,
@@ -595,9 +605,11 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
         params.radius,
         config.window,
     )
-    same = jnp.all(start == goal)
-    start_ok = nodes.valid[0]
-    goal_ok = nodes.valid[1] & ~same
+    # Endpoints closer than this would be coincident nodes, never joined.
+    tiny = MIN_SEPARATION_CELLS * grid_map.resolution
+    same = jnp.sum((start - goal) * (start - goal)) < tiny * tiny
+    start_ok = nodes.valid[0] & start_finite
+    goal_ok = nodes.valid[1] & ~same & goal_finite
     valid = nodes.valid.at[1].set(goal_ok)
     xy = nodes.xy
 
@@ -1047,6 +1059,7 @@ def prepare_batch(
         arr = _param_array(f"smoothing_weights.{name}", value, batch, float)
         _check_range(f"smoothing_weights.{name}", arr, lo=0.0)
         weights.append(jnp.asarray(arr, jnp.float32))
+    resources.check_batch_memory(config, batch, grid_map)
     params = PlanParams(
         k=jnp.asarray(k_arr, jnp.int32),
         radius=jnp.asarray(radius, jnp.float32),
@@ -1167,6 +1180,11 @@ def _run_batch(keys, grid_map, starts, goals, params, config, map_axis, mesh):
     return sharding.unpad_batch(out, batch)
 
 
+def _xy(p) -> str:
+    """(x, y) as plain floats, for messages."""
+    return "(" + ", ".join(f"{float(v):g}" for v in p) + ")"
+
+
 def _check_endpoint(name, xy, occ, res, origin, radius):
     h, w = occ.shape
     x, y = xy
@@ -1238,9 +1256,15 @@ def plan(
     goal = _as_points("goal", goal, None)
     for name, p in (("start", start), ("goal", goal)):
         if not np.all(np.isfinite(p)):
-            raise ValueError(f"{name}={tuple(p)} must be finite")
+            raise ValueError(f"{name}={_xy(p)} must be finite")
     if np.array_equal(start, goal):
-        raise ValueError(f"start equals goal: {tuple(start)}")
+        raise ValueError(f"start equals goal: {_xy(start)}")
+    tiny = MIN_SEPARATION_CELLS * float(np.asarray(grid_map.resolution))
+    if np.linalg.norm(start - goal) < tiny:
+        raise ValueError(
+            f"start {_xy(start)} and goal {_xy(goal)} are closer than "
+            f"{MIN_SEPARATION_CELLS} cell ({tiny:g} m); they count as equal"
+        )
     key = jnp.asarray(key) if not isinstance(key, jax.Array) else key
     if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
         if key.shape != ():

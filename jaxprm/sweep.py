@@ -413,7 +413,12 @@ def _float_list(name, value, allow_none=False) -> tuple:
         if v is None and allow_none:
             out.append(None)
         elif isinstance(v, int | float | np.number) and not isinstance(v, bool):
-            out.append(float(v))
+            try:
+                out.append(float(v))
+            except OverflowError:
+                raise ValueError(
+                    f"{name} value {v!r} is out of range"
+                ) from None
         else:
             raise ValueError(f"{name} must be a list of numbers, got {v!r}")
     return tuple(out)
@@ -428,7 +433,7 @@ def _pairs(name, value) -> tuple[tuple[float, ...], ...]:
             v = v.replace(",", " ").split()
         try:
             p = tuple(float(x) for x in v)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise ValueError(
                 f"{name} entry {v!r} must be 4 numbers (start then goal)"
             ) from None

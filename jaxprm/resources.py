@@ -1,0 +1,211 @@
+"""Resource guards: refuse a plan up front when it cannot fit in memory.
+
+Under `jax.vmap` every array of one plan gains the batch axis, and all of
+them are live at once, so the peak memory of `plan_batch` grows with
+B x (the largest per-problem arrays). `estimate_plan_bytes` adds up those
+arrays from the static sizes alone (nothing is traced or allocated):
+
+* neighbour search: the N x N distance matrix (small N), the blocked
+  search's N x M slots, or the grid hash's 9 * cell_capacity reads per node
+  and level;
+* the candidate tables, N x C, and the edge certificate over them
+  (per-segment temporaries plus the exact-stage buffer x dense samples);
+* the N x K edge tables of the roadmap and the relaxation;
+* map-sized fields (occupancy, distance field, collision field), once per
+  distinct map;
+* smoothing, B x M x steps.
+
+The sum is doubled for XLA's temporaries and copies, so it errs high: it
+is a guard against configurations that cannot run (N = 10^7 nodes in a
+batch of 1024 asks for 250,000 GiB), not a precise prediction. On the
+reference problem (N = 1000, k = 10, B = 256, warehouse map) it estimates
+about 3.7 GiB. `check_plan_memory` compares the estimate with the available
+memory (the accelerator's free memory from `Device.memory_stats()`, else
+the host's MemAvailable from /proc/meminfo and the cgroup limit) and
+raises `ResourceError` when it does not fit; where nothing can be measured
+it does not check. `plan_batch` and `plan` call `check_batch_memory` at the
+end of their host-side validation, before tracing.
+
+    estimate = estimate_plan_bytes(config, batch=256, map_shape=(550, 897))
+    check_plan_memory(config, 256, (550, 897))  # may raise ResourceError
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import jax
+
+# Safety factor for XLA temporaries, copies and fragmentation.
+SAFETY_FACTOR = 2.0
+# Fixed cost of a call beyond its arrays (runtime, executable, inputs).
+FIXED_BYTES = 64 << 20
+# Float32 temporaries per certified segment (ends, direction, tracing,
+# probes, flags), a generous count.
+_SEGMENT_WORDS = 40
+# Bytes per map cell: occupancy, distance field, collision field and one
+# temporary of the same size.
+_MAP_CELL_BYTES = 17
+
+
+class ResourceError(ValueError, MemoryError):
+    """A configuration whose estimated memory exceeds what is available.
+
+    A `MemoryError` (what it is) and a `ValueError` (so callers and the CLI
+    that report bad input also report this one, in one line).
+    """
+
+
+def _gib(n: float) -> str:
+    return f"{n / (1 << 30):.3g} GiB"
+
+
+def estimate_plan_bytes(
+    config, batch: int, map_shape: tuple[int, int], n_maps: int = 1
+) -> int:
+    """Estimated peak bytes of one `plan_batch` call (host side, static).
+
+    Args:
+      config: a `PlannerConfig`.
+      batch: B, the number of problems.
+      map_shape: (H, W) of the (padded) maps.
+      n_maps: distinct maps held on the device (1 for a shared map, B for
+        a stacked batch).
+
+    Returns:
+      A conservative estimate in bytes.
+    """
+    n, k, c = config.n_nodes, config.k_max, config.candidates
+    word = 4
+    if config.uses_grid:
+        slots = 9 * config.cell_capacity
+        search = config.grid_levels * (n * slots * 2 * word)
+        search += config.grid_levels * config.table**2 * word
+    else:
+        block = 8 * math.ceil(3.2 * (c + 1) / 8)
+        if n <= 2 * block:
+            search = 2 * n * n * (word + 1)  # distances, mask, top_k copy
+        else:
+            search = 2 * n * block * 2 * word
+    candidates = 6 * n * c * word
+    if config.method == "lazy-prm":
+        segments = config.path_capacity
+    elif config.select == "free":
+        segments = n * c
+    else:
+        segments = n * k
+    buffer = max(1, math.ceil(config.edge_buffer * segments))
+    certify = segments * _SEGMENT_WORDS * word
+    certify += buffer * config.dense_samples * 2 * word
+    edges = 16 * n * k * word + n * k * k * (word + 1)
+    nodes = 16 * n * 2 * word
+    p = config.path_capacity
+    paths = p * (_SEGMENT_WORDS + 16) * word
+    smooth = 0
+    if config.smoothing != "none":
+        m = config.num_waypoints
+        smooth = m * config.smoothing_steps * 2 * word + 64 * m * 2 * word
+    per_problem = search + candidates + certify + edges + nodes + paths + smooth
+    h, w = map_shape
+    maps = n_maps * h * w * _MAP_CELL_BYTES
+    total = SAFETY_FACTOR * (batch * per_problem + maps) + FIXED_BYTES
+    return int(total)
+
+
+def _meminfo_available(path: str = "/proc/meminfo") -> int | None:
+    try:
+        for line in Path(path).read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def _cgroup_available() -> int | None:
+    """Bytes left under a cgroup v2 memory limit, if there is one."""
+    root = Path("/sys/fs/cgroup")
+    try:
+        limit = (root / "memory.max").read_text().strip()
+        if limit == "max":
+            return None
+        used = int((root / "memory.current").read_text().strip())
+        return max(int(limit) - used, 0)
+    except (OSError, ValueError):
+        return None
+
+
+def available_bytes(device=None) -> int | None:
+    """Memory available to a plan, in bytes, or None if unknown.
+
+    Args:
+      device: a `jax.Device` (default: the first device). Accelerators
+        report their free memory; on CPU the host's MemAvailable (and a
+        cgroup v2 limit, if lower) is used.
+
+    Returns:
+      Bytes, or None where nothing can be measured.
+    """
+    if device is None:
+        device = jax.devices()[0]
+    if device.platform != "cpu":
+        try:
+            stats = device.memory_stats()
+        except Exception:  # backends differ in what they raise
+            stats = None
+        if stats and "bytes_limit" in stats:
+            return int(stats["bytes_limit"]) - int(stats.get("bytes_in_use", 0))
+    values = [
+        v for v in (_meminfo_available(), _cgroup_available()) if v is not None
+    ]
+    return min(values) if values else None
+
+
+def check_plan_memory(
+    config,
+    batch: int,
+    map_shape: tuple[int, int],
+    n_maps: int = 1,
+    *,
+    available: int | None = None,
+) -> int:
+    """Raises `ResourceError` if a plan's estimated memory does not fit.
+
+    Args:
+      config: a `PlannerConfig`.
+      batch: B, the number of problems.
+      map_shape: (H, W) of the maps.
+      n_maps: distinct maps on the device (1 shared, or B stacked).
+      available: bytes available (default: `available_bytes()`); no check
+        when unknown.
+
+    Returns:
+      The estimate in bytes.
+
+    Raises:
+      ResourceError: with the estimate and the available memory.
+    """
+    estimate = estimate_plan_bytes(config, batch, map_shape, n_maps)
+    if available is None:
+        available = available_bytes()
+    if available is not None and estimate > available:
+        h, w = map_shape
+        raise ResourceError(
+            f"plan of {batch} problem(s) with n_nodes={config.n_nodes}, "
+            f"k_max={config.k_max} on {n_maps} map(s) of {h} x {w} cells "
+            f"needs an estimated {_gib(estimate)}, more than the "
+            f"{_gib(available)} available; use fewer nodes or plan in "
+            "smaller batches"
+        )
+    return estimate
+
+
+def check_batch_memory(config, batch: int, grid_map) -> int:
+    """`check_plan_memory` for a batch on a shared or stacked `GridMap`.
+
+    Raises:
+      ResourceError: with the estimate and the available memory.
+    """
+    n_maps = math.prod(grid_map.batch_shape)  # 1 for a shared map
+    return check_plan_memory(config, batch, grid_map.shape, n_maps)

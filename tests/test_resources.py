@@ -1,0 +1,112 @@
+"""The memory guard: estimates, the refusal and where it is wired in."""
+
+import jax
+import numpy as np
+import pytest
+
+import jaxprm
+from jaxprm import PlannerConfig, resources
+from jaxprm.cli import main
+from jaxprm.planner import _plan_jit
+
+GIB = 1 << 30
+WAREHOUSE = (550, 897)
+
+
+def test_reference_problem_fits_a_24_gib_machine():
+    config = PlannerConfig(n_nodes=1000, k_max=10)
+    estimate = resources.estimate_plan_bytes(config, 256, WAREHOUSE)
+    # Measured peak RSS, batch 128, this configuration: 1.2 GB; estimate
+    # 1.9 GiB. Conservative, but well inside 24 GiB.
+    assert 1 * GIB < estimate < 8 * GIB
+    assert (
+        resources.check_plan_memory(config, 256, WAREHOUSE, available=24 * GIB)
+        == estimate
+    )
+
+
+def test_ten_million_nodes_in_a_batch_of_1024_is_refused():
+    config = PlannerConfig(n_nodes=10**7, k_max=10)
+    with pytest.raises(resources.ResourceError) as info:
+        resources.check_plan_memory(config, 1024, WAREHOUSE, available=24 * GIB)
+    message = str(info.value)
+    assert "needs an estimated" in message and "more than the 24 GiB" in message
+    assert "n_nodes=10000000" in message
+    # Both a MemoryError and a ValueError (so the CLI reports it in a line).
+    assert isinstance(info.value, MemoryError)
+    assert isinstance(info.value, ValueError)
+
+
+def test_estimate_grows_with_every_size():
+    base = dict(n_nodes=1000, k_max=10)
+    est = resources.estimate_plan_bytes
+    ref = est(PlannerConfig(**base), 16, (100, 100))
+    assert est(PlannerConfig(**base), 32, (100, 100)) > ref
+    assert est(PlannerConfig(**base), 16, (100, 100), n_maps=16) > ref
+    assert est(PlannerConfig(**base), 16, (1000, 1000)) > ref
+    for change in (
+        dict(n_nodes=4000),
+        dict(k_max=20),
+        dict(dense_samples=64),
+        dict(edge_buffer=1.0),
+        dict(smoothing_steps=2000),
+        dict(n_nodes=20_000, neighbor_search="grid"),
+    ):
+        assert est(PlannerConfig(**{**base, **change}), 16, (100, 100)) > ref
+
+
+def test_plan_batch_refuses_before_tracing():
+    grid_map = jaxprm.GridMap.from_occupancy(np.zeros((10, 10), bool))
+    config = PlannerConfig(n_nodes=10**7, k_max=10)
+    keys = jax.random.split(jax.random.key(0), 1024)
+    before = _plan_jit._cache_size()
+    with pytest.raises(MemoryError, match="needs an estimated"):
+        jaxprm.plan_batch(
+            grid_map, [(2.0, 2.0)] * 1024, [(8.0, 8.0)] * 1024, keys, config
+        )
+    assert _plan_jit._cache_size() == before
+
+
+def test_no_check_when_memory_is_unknown(monkeypatch):
+    monkeypatch.setattr(resources, "available_bytes", lambda device=None: None)
+    config = PlannerConfig(n_nodes=10**7, k_max=10)
+    assert resources.check_plan_memory(config, 1024, WAREHOUSE) > 10**12
+
+
+def test_available_memory_sources(tmp_path, monkeypatch):
+    meminfo = tmp_path / "meminfo"
+    meminfo.write_text("MemTotal: 100 kB\nMemAvailable:    2048 kB\n")
+    assert resources._meminfo_available(str(meminfo)) == 2048 * 1024
+    assert resources._meminfo_available(str(tmp_path / "none")) is None
+    meminfo.write_text("MemAvailable: lots\n")
+    assert resources._meminfo_available(str(meminfo)) is None
+    available = resources.available_bytes()
+    assert available is None or available > 0
+
+
+def test_cli_reports_the_estimate_in_one_line(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(
+        resources, "available_bytes", lambda device=None: 16 * GIB
+    )
+    occ = np.zeros((20, 20), bool)
+    path = jaxprm.save_movingai_map(occ, tmp_path / "m.map")
+    rc = main(
+        [
+            "plan",
+            str(path),
+            "--start",
+            "2",
+            "2",
+            "--goal",
+            "15",
+            "15",
+            "--nodes",
+            "10000000",
+            "--out",
+            str(tmp_path),
+        ]
+    )
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1
+    assert err[0].startswith("jaxprm: error: plan of 1 problem(s)")
+    assert "GiB, more than the 16 GiB available" in err[0]
