@@ -695,13 +695,57 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
         )
         lazy_done = jnp.array(True)
     cost = found.cost[1]
-    reached = start_ok & goal_ok & jnp.isfinite(cost) & lazy_done
+    kept = (
+        roadmap.Roadmap(
+            xy, valid, nbr, weight, k_node, found.cost, found.parent,
+            jnp.int32(0),
+        )
+        if config.keep_roadmap
+        else None
+    )  # fmt: skip
+    return _finish_plan(
+        grid_map, xy, valid, nbr, weight, node_path, found, cost, h_search,
+        eta, start_ok, goal_ok, params, config,
+        edge_overflow=edge_check.overflow, knn_overflow=knn_inexact > 0,
+        search_done=lazy_done, kept_roadmap=kept,
+    )  # fmt: skip
+
+
+def _finish_plan(
+    grid_map,
+    xy,
+    valid,
+    nbr,
+    weight,
+    node_path,
+    found,
+    cost,
+    h_search,
+    eta,
+    start_ok,
+    goal_ok,
+    params,
+    config,
+    *,
+    edge_overflow,
+    knn_overflow=False,
+    search_done=True,
+    kept_roadmap=None,
+    field=None,
+) -> PlanResult:
+    """From a searched roadmap to a `PlanResult` (also used by replanning).
+
+    Extracts nothing itself: `node_path` is the extracted node path from
+    start to goal and `cost` the goal's search cost. Shortcuts, smooths,
+    certifies and measures the path and sets the status bits.
+    """
+    reached = start_ok & goal_ok & jnp.isfinite(cost) & search_done
     raw_points = xy[node_path.nodes]
     raw_count = jnp.where(reached, node_path.count, 0)
     has_path = reached & (raw_count >= 2)
 
     short_points, short_count = shortcut_path(
-        grid_map, raw_points, raw_count, params.radius, config
+        grid_map, raw_points, raw_count, params.radius, config, field=field
     )
     raw_length = metrics.path_length(raw_points, raw_count)
     shortcut_length = metrics.path_length(short_points, short_count)
@@ -738,10 +782,10 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
     bits = flag(bits, ~start_ok, Status.INVALID_START)
     bits = flag(bits, ~goal_ok, Status.INVALID_GOAL)
     bits = flag(bits, start_ok & goal_ok & ~reached, Status.NO_PATH)
-    bits = flag(bits, knn_inexact > 0, Status.KNN_OVERFLOW)
-    bits = flag(bits, ~found.converged | ~lazy_done, Status.NOT_CONVERGED)
+    bits = flag(bits, knn_overflow, Status.KNN_OVERFLOW)
+    bits = flag(bits, ~found.converged | ~search_done, Status.NOT_CONVERGED)
     bits = flag(bits, has_path & ~finite, Status.NONFINITE)
-    bits = flag(bits, edge_check.overflow, Status.EDGE_BUFFER_OVERFLOW)
+    bits = flag(bits, edge_overflow, Status.EDGE_BUFFER_OVERFLOW)
     bits = flag(bits, node_path.overflow & reached, Status.PATH_OVERFLOW)
     bits = flag(bits, has_path & tried & ~smoothed, Status.SMOOTHING_FALLBACK)
 
@@ -773,20 +817,7 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
         raw_count=jnp.where(success, raw_count, 0),
         path=final_points,
         path_count=jnp.where(success, final_count, 0),
-        roadmap=(
-            roadmap.Roadmap(
-                xy,
-                valid,
-                nbr,
-                weight,
-                k_node,
-                found.cost,
-                found.parent,
-                jnp.int32(0),
-            )
-            if config.keep_roadmap
-            else None
-        ),
+        roadmap=kept_roadmap,
     )
 
 

@@ -371,26 +371,45 @@ def smooth_path(
     _check_waypoints(waypoints)
     if steps < 0:
         raise ValueError(f"steps={steps} must be >= 0")
+    dtype = jnp.result_type(waypoints, grid_map.sdf, jnp.float32)
+    waypoints = jnp.asarray(waypoints, dtype)
+    table = _corner_table(grid_map, dtype)
+
+    def field(xy):
+        return _field_from_table(grid_map, table, xy)
+
+    def cost(q):
+        return _cost(
+            q, field, weights, radius, temperature, softness, lipschitz
+        )
+
+    return _minimise(waypoints, cost, optimizer, steps)
+
+
+def _minimise(waypoints, cost, optimizer, steps: int) -> SmoothResult:
+    """The optimisation loop of `smooth_path` for any cost of [M, 2] points.
+
+    Args:
+      waypoints: [M, 2] initial waypoints (their dtype is kept).
+      cost: waypoints -> [] cost; called with the endpoints pinned.
+      optimizer: an `optax.GradientTransformation` or None (adam).
+      steps: static number of iterations (>= 0).
+
+    Returns:
+      `SmoothResult`, as `smooth_path` describes it.
+    """
     if optimizer is None:
         optimizer = optax.adam(DEFAULT_LEARNING_RATE)
     # Never accept a non-finite update: the state would stay non-finite.
     tx = optax.apply_if_finite(optimizer, max_consecutive_errors=steps + 1)
-
-    dtype = jnp.result_type(waypoints, grid_map.sdf, jnp.float32)
-    waypoints = jnp.asarray(waypoints, dtype)
-    table = _corner_table(grid_map, dtype)
+    dtype = waypoints.dtype
     start, goal = waypoints[0], waypoints[-1]
 
     def pin(q):
         return q.at[0].set(start).at[-1].set(goal)
 
-    def field(xy):
-        return _field_from_table(grid_map, table, xy)
-
     def objective(q):
-        return _cost(
-            pin(q), field, weights, radius, temperature, softness, lipschitz
-        )
+        return cost(pin(q))
 
     value_and_grad = jax.value_and_grad(objective)
 

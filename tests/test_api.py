@@ -3,6 +3,23 @@
 import jaxprm
 
 EXPECTED = {
+    "ResourceError",
+    "batch_mesh",
+    "estimate_plan_bytes",
+    "replan_batch",
+    "replan",
+    "ReplanResult",
+    "ReplanConfig",
+    "window_map",
+    "timed_trajectory_cost",
+    "timed_map",
+    "timed_distance",
+    "time_trajectory",
+    "smooth_timed_path",
+    "moving_obstacles",
+    "check_timed",
+    "TimedMap",
+    "MovingObstacles",
     "GridMap",
     "PathMetrics",
     "PlanResult",

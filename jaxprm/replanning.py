@@ -1,0 +1,741 @@
+"""Replanning on a changed map by repairing a kept roadmap.
+
+A plan made with `PlannerConfig(keep_roadmap=True)` hands back its roadmap
+(`PlanResult.roadmap`: nodes, edge table, weights and the costs of its
+search). When the map changes (a pallet is dropped, a door opens, the robot
+has moved on), `replan` reuses it instead of planning from scratch:
+
+1. every node and every edge is re-certified against the new map in one
+   vectorised pass (`roadmap.certify_edges`, the planner's certificate), and
+   the weights are recomputed from the new distance field; edges that fail
+   are removed, so a blocked edge is never used;
+2. repair: `repair_nodes` fresh samples are drawn around the blocked edges
+   (where the old roadmap lost connectivity) and, given `previous_map`, in
+   cells that were occupied and are now free; they take the slots of nodes
+   that are invalid or isolated, so the roadmap keeps its size N and one
+   compile serves every later replan. Their candidate edges (the C nearest
+   nodes) are certified and the k_u best by Eq. 1 kept, as in planning. A
+   moved start or goal (nodes 0 and 1) gets its edges rebuilt the same way;
+3. search: the Bellman relaxation runs from the goal towards the start (the
+   start is where the robot is, the goal usually stays; from the start
+   instead when the roadmap's last search ran from there and the start has
+   not moved), warm-started from the previous costs where that is sound
+   (see `_warm_start`);
+4. the path is extracted, shortcut, smoothed and certified exactly as in
+   `planner.plan`, and the repaired roadmap (with its new costs) is returned
+   for the next replan.
+
+Canonical loop of a robot on a changing map::
+
+    config = ReplanConfig(PlannerConfig(n_nodes=1000, keep_roadmap=True))
+    result = plan(map0, start, goal, key, config.planner)
+    rm = result.roadmap
+    for new_map in maps:
+        key, sub = jax.random.split(key)
+        out = replan(rm, new_map, position, goal, sub, config)
+        rm = out.roadmap
+        position = ...  # advance along out.waypoints()
+
+Everything is fixed-shape and vmapped over the batch (`replan_batch`);
+changing a `ReplanConfig` field recompiles, the keyword parameters are
+traced.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import roadmap, search
+from .collision import certify_segments, collision_field, points_free
+from .maps import GridMap
+from .planner import (
+    PlannerConfig,
+    PlanResult,
+    _buffer_size,
+    _check_endpoint,
+    _finish_plan,
+    _host_path,
+    _prepare_maps,
+    prepare_batch,
+)
+from .roadmap import Roadmap
+
+# Side, in cells, of the blocks in which freed cells are looked for.
+_FREED_BLOCK = 8
+# Tries per repair sample to land in a freed cell of its block.
+_FREED_TRIES = 4
+
+
+@dataclasses.dataclass(frozen=True)
+class ReplanConfig:
+    """Static configuration of `replan`; changing a field recompiles.
+
+    Attributes:
+      planner: the `PlannerConfig` the roadmaps were built with (n_nodes
+        and k_max must match them; its method, heuristic, k_rule, path and
+        smoothing settings are used again; "lazy-prm" replans like "prm",
+        since every edge is certified anyway).
+      repair_nodes: R, fresh samples per replan (>= 0), placed in the slots
+        of invalid or isolated nodes (fewer where fewer slots are free).
+      warm_start: reuse the previous search costs where that is sound.
+    """
+
+    planner: PlannerConfig = PlannerConfig(keep_roadmap=True)
+    repair_nodes: int = 32
+    warm_start: bool = True
+
+    def __post_init__(self):
+        if not isinstance(self.planner, PlannerConfig):
+            raise ValueError("planner must be a PlannerConfig")
+        r = self.repair_nodes
+        if not isinstance(r, int | np.integer) or isinstance(r, bool):
+            raise ValueError(f"repair_nodes={r!r} must be an int")
+        if not 0 <= r <= self.planner.n_nodes - 2:
+            raise ValueError(
+                f"repair_nodes={r} must be in [0, n_nodes - 2 = "
+                f"{self.planner.n_nodes - 2}]"
+            )
+        if not isinstance(self.warm_start, bool):
+            raise ValueError(f"warm_start={self.warm_start!r} must be a bool")
+
+
+class ReplanResult(NamedTuple):
+    """What a replan returns; every field gains a leading axis in a batch."""
+
+    plan: PlanResult  # the new plan; plan.roadmap is the repaired roadmap
+    blocked_edges: jax.Array  # int32 old edge slots that failed re-checking
+    repaired_nodes: jax.Array  # int32 repair samples placed (valid or not)
+    warm_started: jax.Array  # bool, the search started from old costs
+    sweeps: jax.Array  # int32 relaxation sweeps
+
+    @property
+    def roadmap(self) -> Roadmap:
+        """The repaired roadmap, to pass to the next `replan`."""
+        return self.plan.roadmap
+
+    @property
+    def success(self) -> jax.Array:
+        return self.plan.success
+
+    def waypoints(self, i: int | None = None) -> np.ndarray:
+        """The final path of problem i as an (n, 2) numpy array, metres."""
+        p = self.plan
+        return _host_path(p.path, p.path_count, p.success, i)
+
+    def __len__(self) -> int:  # NamedTuple length would count fields
+        return int(np.asarray(self.plan.success).size)
+
+
+class _Params(NamedTuple):
+    k: jax.Array
+    radius: jax.Array
+    eta: jax.Array
+    mu: jax.Array
+    score_weight: jax.Array
+    weights: object
+
+
+def _edge_weights(grid_map, a, b, length, mu):
+    """Eq. 2's clearance-weighted length, as `roadmap.certify_edges` has it."""
+    phi = roadmap._mean3(
+        roadmap._phi(grid_map, a),
+        roadmap._phi(grid_map, 0.5 * (a + b)),
+        roadmap._phi(grid_map, b),
+    )
+    return length * (1.0 + mu * phi)
+
+
+def _repair_points(key, grid_map, previous_map, xy, old_nbr, blocked, count):
+    """`count` repair samples near blocked edges and freed cells.
+
+    Returns:
+      (points [R, 2], placed [R] bool): placed is False where there was no
+      seed (nothing changed).
+    """
+    n, k = old_nbr.shape
+    k_pick, k_along, k_jitter, k_block = jax.random.split(key, 4)
+    # Seeds: blocked edge slots, then freed blocks of the previous map.
+    eligible = [blocked.reshape(-1)]
+    if previous_map is not None:
+        side = _FREED_BLOCK
+        h, w = grid_map.shape
+        hb, wb = -(-h // side), -(-w // side)
+        freed = previous_map.occupancy & ~grid_map.occupancy
+        freed = jnp.pad(freed, ((0, hb * side - h), (0, wb * side - w)))
+        blocks = freed.reshape(hb, side, wb, side).any(axis=(1, 3))
+        eligible.append(blocks.reshape(-1))
+    eligible = jnp.concatenate(eligible)
+    # Seeds drawn uniformly, with replacement, from the eligible ones.
+    pool = search._compact(eligible, eligible.shape[0], 0)
+    n_seeds = jnp.sum(eligible, dtype=jnp.int32)
+    pick = jax.random.randint(k_pick, (count,), 0, jnp.maximum(n_seeds, 1))
+    seed = pool[pick]
+    placed = jnp.broadcast_to(n_seeds > 0, (count,))
+    e = n * k
+
+    # Around a blocked edge: a point along it, spread by its length.
+    slot = jnp.minimum(seed, e - 1)
+    a = xy[slot // k]
+    b = xy[jnp.minimum(old_nbr.reshape(-1)[slot], n - 1)]
+    t = jax.random.uniform(k_along, (count, 1))
+    length = jnp.sqrt(jnp.sum((b - a) ** 2, axis=-1))
+    spread = jnp.maximum(length, 4.0 * grid_map.resolution)
+    jitter = jax.random.normal(k_jitter, (count, 2)) * spread[:, None]
+    points = a + t * (b - a) + 0.5 * jitter
+    if previous_map is not None:
+        # In a freed block: a few uniform tries, the first in a freed cell.
+        blk = jnp.maximum(seed - e, 0)
+        row0 = (blk // wb) * side
+        col0 = (blk % wb) * side
+        u = jax.random.uniform(k_block, (count, _FREED_TRIES, 2)) * side
+        col = col0[:, None] + u[..., 0]
+        row = row0[:, None] + u[..., 1]
+        ci = jnp.clip(jnp.floor(col).astype(jnp.int32), 0, w - 1)
+        ri = jnp.clip(jnp.floor(row).astype(jnp.int32), 0, h - 1)
+        good = (previous_map.occupancy & ~grid_map.occupancy)[ri, ci]
+        first = jnp.argmax(good, axis=1)
+        col = jnp.take_along_axis(col, first[:, None], 1)[:, 0]
+        row = jnp.take_along_axis(row, first[:, None], 1)[:, 0]
+        res = grid_map.resolution
+        free_xy = jnp.stack(
+            [
+                grid_map.origin[0] + col * res,
+                grid_map.origin[1] + (h - row) * res,
+            ],
+            axis=-1,
+        )
+        points = jnp.where((seed >= e)[:, None], free_xy, points)
+    return points.astype(jnp.float32), placed
+
+
+def _warm_start(nbr, weight, old_cost, old_parent, valid, source):
+    """Old costs that are sound upper bounds in the new roadmap; inf else.
+
+    A node keeps its old cost g(v) when every node u on its old parent
+    chain (up to `source`) is still joined to its parent p by an edge of
+    the new roadmap with g(p) + w_new(p, u) <= g(u). Then g(v) is at least
+    the cost of that chain in the new roadmap, hence at least the new
+    distance, which is all the relaxation needs (`search.relax`, g_init).
+    Chains are checked by pointer doubling, in log2(N) steps.
+    """
+    n, k = nbr.shape
+    idx = jnp.arange(n, dtype=jnp.int32)
+    par = jnp.where(idx == source, source, old_parent).astype(jnp.int32)
+    par_c = jnp.minimum(par, n - 1)
+    # The new weight of the edge to the parent, listed in either row.
+    own = jnp.min(jnp.where(nbr == par[:, None], weight, jnp.inf), axis=1)
+    back = jnp.min(
+        jnp.where(nbr[par_c] == idx[:, None], weight[par_c], jnp.inf), axis=1
+    )
+    w_par = jnp.minimum(own, back)
+    cost_p = old_cost[par_c]
+    ok = (
+        valid
+        & (par < n)
+        & jnp.isfinite(old_cost)
+        & jnp.isfinite(w_par)
+        & (cost_p + w_par <= old_cost)
+    )
+    ok = ok | (idx == source)
+    good = jnp.concatenate([ok, jnp.zeros((1,), bool)])
+    anc = jnp.concatenate([jnp.minimum(par, n), jnp.array([n], jnp.int32)])
+    for _ in range(max(1, math.ceil(math.log2(n))) + 1):
+        good = good & good[anc]
+        anc = anc[anc]
+    keep = good[:n] & (anc[:n] == source)
+    return jnp.where(keep, old_cost, jnp.inf)
+
+
+def _replan_one(
+    key,
+    rm: Roadmap,
+    grid_map,
+    previous_map,
+    start,
+    goal,
+    p,
+    config: ReplanConfig,
+):
+    """Replans one problem; every argument but config is traced."""
+    cfg = config.planner
+    n, k_max = rm.nbr.shape
+    c = cfg.candidates
+    r_count = config.repair_nodes
+    astar = cfg.method == "astar-prm"
+    start = start.astype(jnp.float32)
+    goal = goal.astype(jnp.float32)
+    field = collision_field(grid_map, cfg.window) if cfg.window <= 2 else None
+    certify = dict(
+        trace_steps=cfg.trace_steps,
+        dense_samples=cfg.dense_samples,
+        window=cfg.window,
+        field=field,
+    )
+    idx = jnp.arange(n, dtype=jnp.int32)
+
+    # 1. Nodes and the new start and goal.
+    old_xy = rm.nodes.astype(jnp.float32)
+    start_moved = jnp.any(old_xy[0] != start)
+    goal_moved = jnp.any(old_xy[1] != goal)
+    xy = old_xy.at[0].set(start).at[1].set(goal)
+    still_free = points_free(grid_map, xy, p.radius, cfg.window, field=field)
+    same = jnp.all(start == goal)
+    valid = rm.node_valid & still_free
+    start_ok = still_free[0]
+    goal_ok = still_free[1] & ~same
+    valid = valid.at[0].set(start_ok).at[1].set(goal_ok)
+
+    # 2. Re-certify every old edge in the new map.
+    old_nbr = rm.nbr.astype(jnp.int32)
+    had = (old_nbr < n) & jnp.isfinite(rm.weight)
+    moved = jnp.zeros((n + 1,), bool).at[0].set(start_moved)
+    moved = moved.at[1].set(goal_moved)
+    valid_pad = jnp.concatenate([valid, jnp.zeros((1,), bool)])
+    keep = had & valid[:, None] & valid_pad[old_nbr]
+    keep = keep & ~moved[old_nbr] & ~moved[:n, None]
+    weight, check = roadmap.certify_edges(
+        grid_map,
+        xy,
+        jnp.where(keep, old_nbr, n),
+        p.radius,
+        p.mu,
+        buffer_size=_buffer_size(cfg, n * k_max),
+        **certify,
+    )
+    free = jnp.isfinite(weight)
+    # A moved endpoint's edges are rebuilt, not blocked.
+    blocked = had & ~free & ~moved[old_nbr] & ~moved[:n, None]
+    nbr = jnp.where(free, old_nbr, n)
+    weight = jnp.where(free, weight, jnp.inf)
+
+    # 3. Repair samples into the slots of invalid or isolated nodes.
+    degree = jnp.sum(free, axis=1, dtype=jnp.int32)
+    degree = degree + jnp.zeros((n + 1,), jnp.int32).at[nbr].add(1)[:n]
+    recycle = (~valid | (degree == 0)) & (idx >= 2)
+    if r_count > 0:
+        slots = search._compact(recycle, r_count, n)
+        points, placed = _repair_points(
+            key, grid_map, previous_map, old_xy, old_nbr, blocked, r_count
+        )
+        placed = placed & (slots < n)
+        slots = jnp.where(placed, slots, n)
+        xy = xy.at[slots].set(points, mode="drop")
+        fresh = points_free(grid_map, points, p.radius, cfg.window, field=field)
+        valid = valid.at[slots].set(fresh & placed, mode="drop")
+        # Their old rows go (they were empty or invalid anyway).
+        clear = jnp.zeros((n + 1,), bool).at[slots].set(True)[:n]
+        nbr = jnp.where(clear[:, None], n, nbr)
+        weight = jnp.where(clear[:, None], jnp.inf, weight)
+        repaired = jnp.sum(placed, dtype=jnp.int32)
+    else:
+        slots = jnp.zeros((0,), jnp.int32)
+        repaired = jnp.int32(0)
+
+    # 4. Rows to (re)build: a moved start or goal, and the repair nodes.
+    rows = jnp.concatenate(
+        [
+            jnp.where(start_moved, 0, n)[None],
+            jnp.where(goal_moved, 1, n)[None],
+            slots,
+        ]
+    ).astype(jnp.int32)
+    rows_c = jnp.minimum(rows, n - 1)
+    h = roadmap.heuristic(xy, goal, cfg.heuristic)
+    cand, cand_dist = roadmap._dense_rows(xy, valid, rows_c, c)
+    a = jnp.broadcast_to(xy[rows_c][:, None, :], cand.shape + (2,))
+    b = xy[jnp.minimum(cand, n - 1)]
+    length = jnp.sqrt(jnp.sum((b - a) ** 2, axis=-1))
+    present = (
+        (cand < n) & (rows < n)[:, None] & (length > 1e-3 * grid_map.resolution)
+    )
+    e_rows = rows.shape[0] * c
+    row_check = certify_segments(
+        grid_map,
+        a.reshape(-1, 2),
+        b.reshape(-1, 2),
+        p.radius,
+        buffer_size=_buffer_size(cfg, e_rows),
+        active=present.reshape(-1),
+        **certify,
+    )
+    ok = row_check.free.reshape(cand.shape)
+    cand_w = jnp.where(ok, _edge_weights(grid_map, a, b, length, p.mu), jnp.inf)
+    if astar:
+        k_rows = roadmap.dynamic_k(h, h[0], p.k, cfg.k_rule)[rows_c]
+        score_weight = p.score_weight
+    else:
+        k_rows = jnp.broadcast_to(p.k, rows.shape).astype(jnp.int32)
+        score_weight = jnp.float32(0.0)
+    h_pad = jnp.concatenate([h, jnp.zeros((1,), h.dtype)])
+    score = cand_dist + score_weight * jnp.abs(h_pad[cand] - h[rows_c][:, None])
+    score = jnp.where(ok, score, jnp.inf)
+    neg, pick = roadmap._top_k(-score, k_max)
+    take = jnp.isfinite(neg) & (jnp.arange(k_max)[None, :] < k_rows[:, None])
+    row_nbr = jnp.where(take, jnp.take_along_axis(cand, pick, 1), n)
+    row_w = jnp.where(take, jnp.take_along_axis(cand_w, pick, 1), jnp.inf)
+    nbr = nbr.at[rows].set(row_nbr.astype(jnp.int32), mode="drop")
+    weight = weight.at[rows].set(row_w, mode="drop")
+    k_node = rm.k_node.at[rows].set(k_rows, mode="drop")
+
+    # 5. Search from the goal (or from an unchanged start, to reuse a
+    # plan's costs), warm-started where sound.
+    if config.warm_start and rm.cost is not None:
+        old_source = rm.source.astype(jnp.int32)
+        from_goal = (old_source == 1) & ~goal_moved
+        from_start = (old_source == 0) & ~start_moved
+        warm = from_goal | from_start
+        source = jnp.where(from_start, 0, 1).astype(jnp.int32)
+    else:
+        warm = jnp.array(False)
+        source = jnp.int32(1)
+    target = 1 - source
+    h_target = roadmap.heuristic(xy, xy[target], cfg.heuristic)
+    h_search = h_target if astar else jnp.zeros_like(h_target)
+    eta = p.eta if astar else jnp.float32(1.0)
+    if config.warm_start and rm.cost is not None:
+        g_init = _warm_start(
+            nbr,
+            weight,
+            rm.cost.astype(jnp.float32),
+            rm.parent,
+            valid,
+            source,
+        )
+        g_init = jnp.where(warm, g_init, jnp.inf)
+    else:
+        g_init = None
+    found = search.relax(
+        nbr,
+        weight,
+        source,
+        target,
+        h_search,
+        eta,
+        max_sweeps=cfg.max_sweeps,
+        g_init=g_init,
+    )
+    node_path = search.extract_path(
+        found.parent, source, target, cfg.path_capacity
+    )
+    # From the goal: reverse, so the path runs start to goal.
+    i = jnp.arange(cfg.path_capacity)
+    last = jnp.maximum(node_path.count - 1, 0)
+    rev = node_path.nodes[jnp.clip(last - i, 0, cfg.path_capacity - 1)]
+    rev = jnp.where(i < node_path.count, rev, jnp.int32(1))
+    path_nodes = jnp.where(source == 1, rev, node_path.nodes)
+
+    cost = found.cost[target]
+    result = _finish_plan(
+        grid_map, xy, valid, nbr, weight, node_path._replace(nodes=path_nodes),
+        found, cost, h_search, eta, start_ok, goal_ok, p, cfg,
+        edge_overflow=check.overflow | row_check.overflow,
+        kept_roadmap=Roadmap(
+            xy, valid, nbr, weight, k_node, found.cost, found.parent, source
+        ),
+        field=field,
+    )  # fmt: skip
+    return ReplanResult(
+        plan=result,
+        blocked_edges=jnp.sum(blocked, dtype=jnp.int32),
+        repaired_nodes=repaired,
+        warm_started=warm,
+        sweeps=found.sweeps,
+    )
+
+
+def _replan_vmapped(
+    keys,
+    roadmaps,
+    grid_maps,
+    previous_maps,
+    starts,
+    goals,
+    params,
+    config,
+    axes,
+):
+    map_axis, prev_axis = axes
+    return jax.vmap(
+        lambda key, rm, m, pm, s, g, p: _replan_one(
+            key, rm, m, pm, s, g, p, config
+        ),
+        in_axes=(0, 0, map_axis, prev_axis, 0, 0, 0),
+    )(keys, roadmaps, grid_maps, previous_maps, starts, goals, params)
+
+
+_replan_jit = jax.jit(_replan_vmapped, static_argnames=("config", "axes"))
+
+
+# ----------------------------------------------------------------------------
+# Host side: validation before anything is traced.
+
+
+def _check_roadmap(rm, config: ReplanConfig, lead: tuple):
+    """Raises ValueError unless rm is a Roadmap of batch shape `lead`."""
+    if not isinstance(rm, Roadmap):
+        raise ValueError(
+            "roadmap must be a jaxprm.Roadmap (PlanResult.roadmap of a plan "
+            "with PlannerConfig(keep_roadmap=True)), got "
+            f"{type(rm).__name__}"
+        )
+    n, k = config.planner.n_nodes, config.planner.k_max
+    nbr = np.shape(rm.nbr)
+    if nbr[-2:] != (n, k):
+        raise ValueError(
+            f"roadmap has an edge table of shape {nbr}, but the config has "
+            f"n_nodes={n}, k_max={k}"
+        )
+    if nbr[:-2] != lead:
+        raise ValueError(
+            f"roadmap batch shape {nbr[:-2]} does not match the problems' "
+            f"{lead} (replan takes one roadmap, replan_batch one per "
+            "problem)"
+        )
+    shapes = {
+        "nodes": (n, 2),
+        "node_valid": (n,),
+        "weight": (n, k),
+        "k_node": (n,),
+        "cost": (n,),
+        "parent": (n,),
+        "source": (),
+    }
+    for name, shape in shapes.items():
+        value = getattr(rm, name)
+        if value is None and name in ("cost", "parent", "source"):
+            continue
+        if np.shape(value) != lead + shape:
+            raise ValueError(
+                f"roadmap.{name} has shape {np.shape(value)}, expected "
+                f"{lead + shape}"
+            )
+    if (rm.cost is None) != (rm.parent is None) or (rm.cost is None) != (
+        rm.source is None
+    ):
+        raise ValueError("roadmap.cost, parent and source go together")
+
+
+def _prepare(
+    roadmaps, grid_maps, starts, goals, keys, config, previous_maps, params
+):
+    """Validates a batch on the host; returns the traced inputs."""
+    if not isinstance(config, ReplanConfig):
+        raise ValueError("config must be a ReplanConfig")
+    keys, grid_map, map_axis, s, g, plan_params, views = prepare_batch(
+        grid_maps, starts, goals, keys, config.planner, **params
+    )
+    batch = s.shape[0]
+    _check_roadmap(roadmaps, config, (batch,))
+    if previous_maps is None:
+        prev, prev_axis = None, None
+    else:
+        prev, prev_axis = _prepare_maps(previous_maps, batch)
+        if prev.shape != grid_map.shape:
+            raise ValueError(
+                f"previous_map shape {prev.shape} differs from the map's "
+                f"{grid_map.shape}"
+            )
+        for name in ("resolution", "origin"):
+            a = np.asarray(getattr(prev, name))
+            b = np.asarray(getattr(grid_map, name))
+            if not np.array_equal(
+                np.broadcast_to(a, np.broadcast_shapes(a.shape, b.shape)),
+                np.broadcast_to(b, np.broadcast_shapes(a.shape, b.shape)),
+            ):
+                raise ValueError(
+                    f"previous_map {name} {a.tolist()} differs from the "
+                    f"map's {b.tolist()}"
+                )
+    p = _Params(
+        k=plan_params.k,
+        radius=plan_params.radius,
+        eta=plan_params.eta,
+        mu=plan_params.mu,
+        score_weight=plan_params.score_weight,
+        weights=plan_params.weights,
+    )
+    axes = (map_axis, prev_axis)
+    return keys, grid_map, prev, s, g, p, axes, views
+
+
+def replan_batch(
+    roadmaps: Roadmap,
+    grid_maps,
+    starts,
+    goals,
+    keys,
+    config: ReplanConfig,
+    *,
+    previous_maps=None,
+    k=None,
+    radius=0.5,
+    eta=1.0,
+    mu=0.0,
+    score_weight=0.5,
+    smoothing_weights=None,
+) -> ReplanResult:
+    """Replans B problems on changed maps in one compiled call.
+
+    Args:
+      roadmaps: `Roadmap` with a leading axis B (`plan_batch(...).roadmap`
+        with `keep_roadmap=True`, or `replan_batch(...).roadmap`), [B, N, K]
+        tables matching `config.planner`.
+      grid_maps: the new maps: one `GridMap`, a stacked one with leading
+        axis B, or a list of B maps.
+      starts: [B, 2] world metres (where each robot is now).
+      goals: [B, 2] world metres.
+      keys: [B] typed PRNG keys or uint32 [B, 2] (repair samples).
+      config: static `ReplanConfig`.
+      previous_maps: optional maps the roadmaps were certified on (as
+        grid_maps); then freed cells also get repair samples.
+      k, radius, eta, mu, score_weight, smoothing_weights: traced, as in
+        `plan_batch` (use the radius and mu the roadmaps were built with
+        or larger: every edge is re-certified with these).
+
+    Returns:
+      `ReplanResult` with a leading axis B.
+
+    Raises:
+      ValueError: for shapes that disagree (roadmap vs config, maps, points)
+        or invalid parameter values.
+    """
+    params = dict(
+        k=k,
+        radius=radius,
+        eta=eta,
+        mu=mu,
+        score_weight=score_weight,
+        smoothing_weights=smoothing_weights,
+    )
+    keys, grid_map, prev, s, g, p, axes, _ = _prepare(
+        roadmaps,
+        grid_maps,
+        starts,
+        goals,
+        keys,
+        config,
+        previous_maps,
+        params,
+    )
+    return _replan_jit(keys, roadmaps, grid_map, prev, s, g, p, config, axes)
+
+
+def replan(
+    roadmap: Roadmap,
+    grid_map: GridMap,
+    start,
+    goal,
+    key,
+    config: ReplanConfig | None = None,
+    *,
+    previous_map: GridMap | None = None,
+    k=None,
+    radius=0.5,
+    eta=1.0,
+    mu=0.0,
+    score_weight=0.5,
+    smoothing_weights=None,
+) -> ReplanResult:
+    """Replans one problem on a changed map from a kept roadmap.
+
+    Args:
+      roadmap: an unbatched `Roadmap` (`plan(...).roadmap` with
+        `keep_roadmap=True`, or `replan(...).roadmap`).
+      grid_map: the new map (a single `GridMap`).
+      start: (x, y) world metres.
+      goal: (x, y) world metres.
+      key: a PRNG key (typed or uint32 [2]); no default.
+      config: static `ReplanConfig` (default `ReplanConfig()`).
+      previous_map: optional map the roadmap was certified on.
+      k, radius, eta, mu, score_weight, smoothing_weights: scalars, as in
+        `replan_batch`.
+
+    Returns:
+      An unbatched `ReplanResult`; `result.roadmap` feeds the next replan.
+
+    Raises:
+      ValueError: for a start or goal off the map, inside an obstacle or
+        within the radius of one, start equal to goal, a roadmap that does
+        not match the config, or invalid parameters; before tracing.
+
+    Examples:
+      >>> import jax, numpy as np
+      >>> from jaxprm import PlannerConfig, plan
+      >>> occ = np.zeros((20, 20), bool)
+      >>> m = GridMap.from_occupancy(occ)
+      >>> cfg = ReplanConfig(PlannerConfig(64, 8, keep_roadmap=True,
+      ...                                  smoothing="none"), 8)
+      >>> r = plan(m, (2.0, 2.0), (18.0, 17.0), jax.random.key(0),
+      ...          cfg.planner)
+      >>> occ[8:12, 8:12] = True
+      >>> new = GridMap.from_occupancy(occ)
+      >>> out = replan(r.roadmap, new, (2.0, 2.0), (18.0, 17.0),
+      ...              jax.random.key(1), cfg)
+      >>> bool(out.success)
+      True
+    """
+    config = ReplanConfig() if config is None else config
+    if not isinstance(config, ReplanConfig):
+        raise ValueError("config must be a ReplanConfig")
+    if not isinstance(grid_map, GridMap) or grid_map.batch_shape:
+        raise ValueError("replan needs a single (unbatched) GridMap")
+    if previous_map is not None and (
+        not isinstance(previous_map, GridMap) or previous_map.batch_shape
+    ):
+        raise ValueError("previous_map must be a single (unbatched) GridMap")
+    start = np.asarray(start, np.float64)
+    goal = np.asarray(goal, np.float64)
+    for name, pt in (("start", start), ("goal", goal)):
+        if pt.shape != (2,):
+            raise ValueError(f"{name} must be (x, y), got shape {pt.shape}")
+        if not np.all(np.isfinite(pt)):
+            raise ValueError(f"{name}={tuple(pt)} must be finite")
+    if np.array_equal(start, goal):
+        raise ValueError(f"start equals goal: {tuple(start)}")
+    for name, value in (
+        ("radius", radius),
+        ("eta", eta),
+        ("mu", mu),
+        ("score_weight", score_weight),
+        ("k", k),
+    ):
+        if value is not None and np.ndim(value) != 0:
+            raise ValueError(f"{name} must be a scalar for replan")
+    key = jnp.asarray(key) if not isinstance(key, jax.Array) else key
+    if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
+        if key.shape != ():
+            raise ValueError(f"key must be a single key, got {key.shape}")
+    elif key.shape != (2,) or key.dtype != jnp.uint32:
+        raise ValueError("key must be a typed PRNG key or a uint32 [2] array")
+    _check_roadmap(roadmap, config, ())
+    roadmap = jax.tree.map(lambda x: jnp.asarray(x)[None], roadmap)
+    params = dict(
+        k=k,
+        radius=radius,
+        eta=eta,
+        mu=mu,
+        score_weight=score_weight,
+        smoothing_weights=smoothing_weights,
+    )
+    keys, gm, prev, s, g, p, axes, views = _prepare(
+        roadmap,
+        grid_map,
+        start[None],
+        goal[None],
+        key[None],
+        config,
+        previous_map,
+        params,
+    )
+    occ, res, origin = views[0]
+    r = float(np.asarray(p.radius)[0])
+    _check_endpoint("start", start, occ, res, origin, r)
+    _check_endpoint("goal", goal, occ, res, origin, r)
+    out = _replan_jit(keys, roadmap, gm, prev, s, g, p, config, axes)
+    return jax.tree.map(lambda x: x[0], out)

@@ -1,0 +1,298 @@
+"""Replanning on changed maps: oracle-checked paths, blocked edges, warm
+starts against Dijkstra, batching and input validation."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from helpers import room_map
+from oracle import ObstacleOracle
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from jaxprm import (
+    GridMap,
+    PlannerConfig,
+    ReplanConfig,
+    plan_batch,
+    replan,
+    replan_batch,
+    search,
+)
+from jaxprm.replanning import _replan_jit
+
+START, GOAL = (2.0, 2.0), (27.0, 17.0)
+RADIUS = 0.3
+B = 4
+CONFIG = ReplanConfig(
+    PlannerConfig(n_nodes=256, k_max=8, keep_roadmap=True, smoothing="none"),
+    repair_nodes=16,
+)
+
+
+def roadmap_dijkstra(rm, source):
+    nbr = np.asarray(rm.nbr)
+    w = np.asarray(rm.weight, np.float64)
+    n = nbr.shape[0]
+    ok = (nbr < n) & np.isfinite(w)
+    u, j = np.nonzero(ok)
+    v = nbr[u, j]
+    mat = np.full((n, n), np.inf)
+    np.minimum.at(mat, (u, v), w[u, j])
+    np.minimum.at(mat, (v, u), w[u, j])
+    fin = np.isfinite(mat)
+    graph = coo_matrix((mat[fin], np.nonzero(fin)), shape=(n, n)).tocsr()
+    return dijkstra(graph, indices=source)
+
+
+def one(tree, i):
+    return jax.tree.map(lambda x: x[i], tree)
+
+
+@pytest.fixture(scope="module")
+def scene():
+    """A room with a half wall, plans on it, and the room with a new block
+    across the gap the paths use plus one far from every path."""
+    grid_map, occ = room_map(h=40, w=60, res=0.5, wall_col=30)
+    keys = jax.random.split(jax.random.key(0), B)
+    first = plan_batch(
+        grid_map, [START] * B, [GOAL] * B, keys, CONFIG.planner, radius=RADIUS
+    )
+    new_occ = occ.copy()
+    new_occ[20:27, 27:34] = True  # in the gap below the wall's end
+    far_occ = occ.copy()
+    far_occ[35:38, 55:58] = True  # the bottom-right corner
+    return dict(
+        map=grid_map,
+        occ=occ,
+        first=first,
+        new=GridMap.from_occupancy(new_occ, 0.5),
+        new_occ=new_occ,
+        far=GridMap.from_occupancy(far_occ, 0.5),
+        far_occ=far_occ,
+    )
+
+
+@pytest.fixture(scope="module")
+def replanned(scene):
+    keys = jax.random.split(jax.random.key(1), B)
+    return replan_batch(
+        scene["first"].roadmap,
+        scene["new"],
+        [START] * B,
+        [GOAL] * B,
+        keys,
+        CONFIG,
+        previous_maps=scene["map"],
+        radius=RADIUS,
+    )
+
+
+def test_replanned_paths_are_collision_free_in_the_new_map(scene, replanned):
+    assert np.asarray(scene["first"].success).all()
+    oracle = ObstacleOracle(scene["new_occ"], 0.5)
+    ok = np.asarray(replanned.success)
+    assert ok.sum() >= B - 1
+    # The new block cuts old edges, and repair nodes were placed.
+    assert (np.asarray(replanned.blocked_edges) > 0).all()
+    assert (np.asarray(replanned.repaired_nodes) > 0).all()
+    for i in np.nonzero(ok)[0]:
+        for pts in (replanned.waypoints(i), replanned.plan.raw_waypoints(i)):
+            assert np.array_equal(pts[0], np.float32(START))
+            assert np.array_equal(pts[-1], np.float32(GOAL))
+            assert oracle.path_distance(pts) > RADIUS
+        assert float(replanned.plan.min_clearance[i]) > RADIUS
+
+
+def test_blocked_edges_are_never_used(scene, replanned):
+    oracle = ObstacleOracle(scene["new_occ"], 0.5)
+    # The new block spans x in [13.5, 17] m and y in [6.5, 10] m.
+    lo, hi = np.array([13.5, 6.5]) - 3.0, np.array([17.0, 10.0]) + 3.0
+    for i in range(B):
+        rm = one(replanned.roadmap, i)
+        nbr, w = np.asarray(rm.nbr), np.asarray(rm.weight)
+        xy = np.asarray(rm.nodes, np.float64)
+        n = nbr.shape[0]
+        u, j = np.nonzero((nbr < n) & np.isfinite(w))
+        # Every edge whose bounding box comes within 3 m of the block,
+        # densely sampled (<= 0.05 cells apart), in one oracle query.
+        a, b = xy[u], xy[nbr[u, j]]
+        near = np.all((np.maximum(a, b) >= lo) & (np.minimum(a, b) <= hi), 1)
+        assert near.sum() > 10
+        a, b = a[near], b[near]
+        longest = np.linalg.norm(b - a, axis=1).max()
+        t = np.linspace(0.0, 1.0, int(longest / 0.025) + 2)[None, :, None]
+        samples = a[:, None] + t * (b - a)[:, None]
+        assert oracle.distance(samples).min() > RADIUS
+        # The raw path runs along roadmap edges only.
+        path = replanned.plan.raw_waypoints(i)
+        index = {tuple(p): k for k, p in enumerate(np.asarray(rm.nodes))}
+        nodes = [index[tuple(p)] for p in path]
+        edges = set(zip(u.tolist(), nbr[u, j].tolist(), strict=True))
+        for a, b in zip(nodes[:-1], nodes[1:], strict=True):
+            assert (a, b) in edges or (b, a) in edges
+
+
+def test_costs_are_dijkstra_on_the_repaired_roadmap(replanned):
+    for i in range(B):
+        rm = one(replanned.roadmap, i)
+        source = int(rm.source)
+        ref = roadmap_dijkstra(rm, source)
+        np.testing.assert_allclose(
+            float(replanned.plan.cost[i]), ref[1 - source], rtol=1e-5
+        )
+
+
+def test_unchanged_old_path_gives_an_equally_short_one(scene):
+    """A new obstacle far from the paths: the old optimum stays optimal."""
+    first = scene["first"]
+    keys = jax.random.split(jax.random.key(2), B)
+    out = replan_batch(
+        first.roadmap,
+        scene["far"],
+        [START] * B,
+        [GOAL] * B,
+        keys,
+        CONFIG,
+        previous_maps=scene["map"],
+        radius=RADIUS,
+    )
+    assert np.asarray(out.success).all()
+    assert np.asarray(out.warm_started).all()
+    old = np.asarray(first.cost)
+    new = np.asarray(out.plan.cost)
+    block = np.zeros_like(scene["far_occ"])
+    block[35:38, 55:58] = True
+    to_block = ObstacleOracle(np.pad(block, 40), 0.5, (-20.0, -20.0))
+    for i in range(B):
+        # The old path is still valid (well clear of the new block) ...
+        assert to_block.path_distance(first.raw_waypoints(i)) > RADIUS + 2.0
+        # ... so the new one is at most as long.
+        assert new[i] <= old[i] * (1 + 1e-6)
+        if int(out.blocked_edges[i]) == 0:
+            # Nothing changed near an edge: the same roadmap, the same path.
+            assert float(new[i]) == float(old[i])
+            assert np.array_equal(out.waypoints(i), first.waypoints(i))
+
+
+def test_warm_started_replans_follow_a_moving_start(scene, replanned):
+    """Replanning from the goal reuses costs as the start moves along."""
+    oracle = ObstacleOracle(scene["new_occ"], 0.5)
+    keys = jax.random.split(jax.random.key(3), B)
+    steps, previous = [], replanned
+    for _ in range(2):
+        # Half way along the first (certified) segment of the last path.
+        starts = np.array(
+            [previous.waypoints(i)[:2].mean(axis=0) for i in range(B)]
+        )
+        out = replan_batch(
+            previous.roadmap,
+            scene["new"],
+            starts,
+            [GOAL] * B,
+            keys,
+            CONFIG,
+            previous_maps=scene["new"],
+            radius=RADIUS,
+        )
+        assert np.asarray(out.success).all()
+        steps.append(out)
+        previous = out
+    # The first move searches from the goal afresh, the second reuses it.
+    assert not np.asarray(steps[0].warm_started).any()
+    assert np.asarray(steps[1].warm_started).all()
+    assert np.asarray(steps[1].sweeps).sum() < np.asarray(steps[0].sweeps).sum()
+    out, replanned = steps[1], steps[0]
+    for i in range(B):
+        rm = one(out.roadmap, i)
+        ref = roadmap_dijkstra(rm, 1)
+        np.testing.assert_allclose(float(out.plan.cost[i]), ref[0], rtol=1e-5)
+        assert oracle.path_distance(out.waypoints(i)) > RADIUS
+        # The path to the goal from a point on the old path is no longer
+        # than the rest of the old path.
+        rest = replanned.plan.raw_waypoints(i)[1:].astype(np.float64)
+        rest_len = np.linalg.norm(np.diff(rest, axis=0), axis=1).sum()
+        assert float(out.plan.cost[i]) <= rest_len * (1 + 1e-5)
+
+
+def test_single_replan_equals_batch_and_no_recompile(scene, replanned):
+    """replan (one problem) equals replan_batch, bit for bit."""
+    keys = jax.random.split(jax.random.key(1), B)
+    got = replan(
+        one(scene["first"].roadmap, 2),
+        scene["new"],
+        START,
+        GOAL,
+        keys[2],
+        CONFIG,
+        previous_map=scene["map"],
+        radius=RADIUS,
+    )
+    assert np.array_equal(got.waypoints(), replanned.waypoints(2))
+    assert float(got.plan.cost) == float(replanned.plan.cost[2])
+    assert int(got.plan.status) == int(replanned.plan.status[2])
+    # Other maps of the same shape and new traced values: no new compile.
+    before = _replan_jit._cache_size()
+    again = replan_batch(
+        scene["first"].roadmap,
+        scene["far"],
+        [START] * B,
+        [GOAL] * B,
+        keys,
+        CONFIG,
+        previous_maps=scene["new"],
+        radius=0.25,
+        k=6,
+    )
+    assert _replan_jit._cache_size() == before
+    assert np.asarray(again.success).all()
+
+
+def test_warm_start_relaxation_gives_dijkstra_costs(scene):
+    """relax from upper-bound initial costs gives Dijkstra's costs."""
+    rm = one(scene["first"].roadmap, 0)
+    ref = roadmap_dijkstra(rm, 0)
+    rng = np.random.default_rng(0)
+    fin = np.isfinite(ref)
+    bound = np.where(rng.random(ref.shape) < 0.5, ref + rng.random(), ref)
+    bound[rng.random(ref.shape) < 0.2] = np.inf
+    run = jax.jit(lambda g: search.relax(rm.nbr, rm.weight, 0, 1, g_init=g))
+    for g0 in (bound, np.full(ref.shape, np.inf)):  # warm, and cold
+        got = np.asarray(run(jnp.asarray(g0, jnp.float32)).cost, np.float64)
+        assert np.array_equal(np.isfinite(got), fin)
+        np.testing.assert_allclose(got[fin], ref[fin], rtol=1e-5)
+
+
+def test_bad_input_raises_before_tracing(scene):
+    rm = one(scene["first"].roadmap, 0)
+    new = scene["new"]
+    key = jax.random.key(0)
+    with pytest.raises(ValueError, match="n_nodes=128"):
+        replan(
+            rm,
+            new,
+            START,
+            GOAL,
+            key,
+            ReplanConfig(PlannerConfig(n_nodes=128, k_max=8)),
+        )
+    with pytest.raises(ValueError, match="batch shape"):
+        replan(scene["first"].roadmap, new, START, GOAL, key, CONFIG)
+    with pytest.raises(ValueError, match="inside an obstacle"):
+        replan(rm, new, (15.25, 11.75), GOAL, key, CONFIG)
+    with pytest.raises(ValueError, match="start equals goal"):
+        replan(rm, new, START, START, key, CONFIG)
+    with pytest.raises(ValueError, match="must be a jaxprm.Roadmap"):
+        replan(None, new, START, GOAL, key, CONFIG)
+    with pytest.raises(ValueError, match="repair_nodes"):
+        ReplanConfig(CONFIG.planner, repair_nodes=300)
+    with pytest.raises(ValueError, match="previous_map shape"):
+        replan(
+            rm,
+            new,
+            START,
+            GOAL,
+            key,
+            CONFIG,
+            previous_map=GridMap.from_occupancy(np.zeros((5, 5), bool)),
+        )
