@@ -765,6 +765,28 @@ WORKERS = dict(
 )
 
 
+def _batch_row(system: str, method: str, batch: int, res: dict) -> dict:
+    """A row of the speed table from a jaxprm worker's result."""
+    pp = res["per_plan"]
+    return dict(
+        section="batch",
+        system=system,
+        method=method,
+        batch=batch,
+        first_call_s=res["first_call_s"],
+        compile_s_est=res["compile_s_est"],
+        run_ms_per_call=1e3 * res["run_s_median"],
+        runs=len(res["run_s"]),
+        ms_per_plan=res["ms_per_plan"],
+        plans_per_s=res["plans_per_s"],
+        peak_rss_mib=res["peak_rss_mib"],
+        success_rate=float(np.mean(pp["success"])),
+        status=status_text(res, len(pp["success"])),
+        import_s=res["import_s"],
+        map_load_s=res["map_load_s"],
+    )
+
+
 def run_worker(kind: str, spec: dict, log) -> dict:
     """Runs one worker in a fresh Python process and returns its result."""
     with tempfile.TemporaryDirectory() as tmp:
@@ -780,6 +802,10 @@ def run_worker(kind: str, spec: dict, log) -> dict:
             str(out),
         ]
         env = dict(os.environ)
+        if spec.get("devices"):
+            env["XLA_FLAGS"] = (
+                f"--xla_force_host_platform_device_count={int(spec['devices'])}"
+            )
         env["PYTHONPATH"] = os.pathsep.join(
             [str(ROOT), str(HERE), env.get("PYTHONPATH", "")]
         ).rstrip(os.pathsep)
@@ -1136,6 +1162,7 @@ def plot(report: dict, path: Path) -> None:
             if r["section"] == "batch"
             and r.get("method") == method
             and r["system"].startswith("jaxprm")
+            and "devices" not in r["system"]
             and not r.get("error")
         )
         if pts:
@@ -1348,58 +1375,51 @@ def main(argv=None) -> None:
 
     jax_meta = {}
     batch_results = {}
-    for method in ("astar-prm", "prm"):
-        for batch in batches:
-            log(f"jaxprm {method} batch {batch} ...")
-            spec = dict(
-                common,
-                method=method,
-                n_nodes=n_base,
-                k=K,
-                batch=batch,
-                min_seconds=min_seconds,
-            )
-            res = run_worker("jaxprm", spec, log)
-            system = f"jaxprm {method}"
-            if res.get("error"):
-                rows.append(
-                    dict(
-                        section="batch",
-                        system=system,
-                        method=method,
-                        batch=batch,
-                        error=res["error"],
-                    )
-                )
-                continue
-            batch_results[(method, batch)] = res
-            for k in ("jax", "devices", "backend", "xla_flags"):
-                jax_meta[k] = res[k]
-            pp = res["per_plan"]
+    # The batch sizes of each method, then the largest A*-PRM batch sharded
+    # over the two cores as two host devices (plan_batch's default mesh).
+    sharded = {}
+    runs = [(m, b, 1) for m in ("astar-prm", "prm") for b in batches]
+    if not args.smoke:
+        runs.append(("astar-prm", max(batches), 2))
+    for method, batch, devices in runs:
+        log(f"jaxprm {method} batch {batch}, {devices} device(s) ...")
+        spec = dict(
+            common,
+            method=method,
+            n_nodes=n_base,
+            k=K,
+            batch=batch,
+            min_seconds=min_seconds,
+            devices=devices,
+        )
+        res = run_worker("jaxprm", spec, log)
+        system = f"jaxprm {method}"
+        if devices > 1:
+            system += f" ({devices} CPU devices)"
+        if res.get("error"):
             rows.append(
                 dict(
                     section="batch",
                     system=system,
                     method=method,
                     batch=batch,
-                    first_call_s=res["first_call_s"],
-                    compile_s_est=res["compile_s_est"],
-                    run_ms_per_call=1e3 * res["run_s_median"],
-                    runs=len(res["run_s"]),
-                    ms_per_plan=res["ms_per_plan"],
-                    plans_per_s=res["plans_per_s"],
-                    peak_rss_mib=res["peak_rss_mib"],
-                    success_rate=float(np.mean(pp["success"])),
-                    status=status_text(res, len(pp["success"])),
-                    import_s=res["import_s"],
-                    map_load_s=res["map_load_s"],
+                    error=res["error"],
                 )
             )
-            log(
-                f"    first {res['first_call_s']:.1f} s, "
-                f"{res['ms_per_plan']:.2f} ms/plan, "
-                f"{res['peak_rss_mib']:.0f} MiB"
-            )
+            continue
+        if devices > 1:
+            sharded[(method, batch)] = res
+        else:
+            batch_results[(method, batch)] = res
+            for k in ("jax", "devices", "backend", "xla_flags"):
+                jax_meta[k] = res[k]
+        rows.append(_batch_row(system, method, batch, res))
+        log(
+            f"    first {res['first_call_s']:.1f} s, "
+            f"{res['ms_per_plan']:.2f} ms/plan, "
+            f"{res['peak_rss_mib']:.0f} MiB"
+        )
+    for method in ("astar-prm", "prm"):
         # Quality from the largest batch run of this method (>= 12 plans).
         done = [b for b in batches if (method, b) in batch_results]
         if done:
@@ -1533,7 +1553,9 @@ def main(argv=None) -> None:
             machine["ompl"] = "installed"
     machine["loadavg_end"] = [round(x, 2) for x in os.getloadavg()]
 
-    targets = build_targets(rows, baselines, batch_results, growth, quality)
+    targets = build_targets(
+        rows, baselines, batch_results, growth, quality, sharded
+    )
     report = dict(
         mode="smoke" if args.smoke else "quick" if quick else "full",
         started=time.strftime("%Y-%m-%d %H:%M:%S"),
@@ -1570,12 +1592,18 @@ def main(argv=None) -> None:
     print(render_markdown(report))
 
 
-def build_targets(rows, baselines, batch_results, growth, quality) -> list:
+def build_targets(
+    rows, baselines, batch_results, growth, quality, sharded=None
+) -> list:
     """The BENCHMARKS.md targets beside what this run measured."""
     out = []
     big = [
-        (b, r)
+        (f"batch {b}", r)
         for (m, b), r in batch_results.items()
+        if m == "astar-prm" and b >= 64
+    ] + [
+        (f"batch {b}, 2 CPU devices", r)
+        for (m, b), r in (sharded or {}).items()
         if m == "astar-prm" and b >= 64
     ]
     if big:
@@ -1584,7 +1612,7 @@ def build_targets(rows, baselines, batch_results, growth, quality) -> list:
             (
                 "A*-PRM N=1000 k=10 batch >= 64",
                 "<= 2.5 ms/plan",
-                f"{r['ms_per_plan']:.2f} ms/plan (batch {b})",
+                f"{r['ms_per_plan']:.2f} ms/plan ({b})",
             )
         )
         for name, key, goal in (

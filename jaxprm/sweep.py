@@ -41,14 +41,12 @@ dies) keeps two sweeps from writing one folder.
 Timing columns. `chunk_wall_s` is the wall time of the batched call that
 planned the row's chunk (host validation, device run and transfer back, no
 compile); `time_per_plan_s` is that divided by the chunk's real (unpadded)
-plans, an amortised figure, not a single-plan latency (the first chunk
-after a compile also pays the jit dispatch-cache fill, tens of ms).
+plans, an amortised figure, not a single-plan latency.
 `compile_s` is the time to trace and compile the configuration (with a
 persistent compilation cache: to trace and load it), paid before the chunk
 and recorded on the rows of the first chunk a process ran for it (0 on the
-others): measured by compiling ahead of time, or, where the planner offers
-no ahead-of-time hook, as the first call's time minus a second timed call
-of the same chunk.
+others): the first call of that chunk compiles and runs, a second call is
+timed, and `compile_s` is the first call's time minus the second's.
 
 Devices and processes. Each chunk is sharded over the process's devices
 (`plan_batch(..., mesh=...)`; default all of them), which changes no
@@ -888,30 +886,6 @@ def _batch_inputs(rows, default_width: bool):
     return starts, goals, keys, params
 
 
-def _aot_compile(grid_map, starts, goals, keys, config, params, mesh=None):
-    """Compiles the planner's batch function ahead of time.
-
-    Returns the seconds it took, or None where the planner offers no
-    ahead-of-time hook or the batch is sharded over several devices (then
-    the caller times a first call instead).
-    """
-    if sharding.as_mesh(mesh).size > 1:
-        return None
-    jitted = getattr(planner, "_plan_jit", None)
-    prepare = getattr(planner, "prepare_batch", None)
-    if jitted is None or prepare is None or not hasattr(jitted, "lower"):
-        return None
-    t0 = time.perf_counter()
-    try:
-        kk, gm, axis, s, g, p, _ = prepare(
-            grid_map, starts, goals, keys, config, **params
-        )
-        jitted.lower(kk, gm, s, g, p, config, axis).compile()
-    except (TypeError, AttributeError):
-        return None
-    return time.perf_counter() - t0
-
-
 def _metric_columns(result) -> list[str]:
     """Names of the per-plan scalar fields of a batched `PlanResult`."""
     names = []
@@ -984,20 +958,19 @@ def _plan_chunk(
     )
     compile_s = 0.0
     if compile_key not in _COMPILED:
-        compile_s = _aot_compile(
-            grid_map, starts, goals, keys, group.config, params, mesh
-        )
-        if compile_s is None:
-            t0 = time.perf_counter()
-            call()
-            first = time.perf_counter() - t0
+        # The first call compiles (or loads from the persistent cache) and
+        # runs; the chunk is then timed by a second call, and the compile is
+        # the difference.
+        t0 = time.perf_counter()
+        call()
+        first = time.perf_counter() - t0
         _COMPILED.add(compile_key)
     else:
         first = None
     t0 = time.perf_counter()
     result = call()
     wall = time.perf_counter() - t0
-    if compile_s is None:
+    if first is not None:
         compile_s = max(first - wall, 0.0)
     metrics = _metric_columns(result)
     finished = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from oracle import ObstacleOracle
 
 from jaxprm.collision import (
     certify_segments,
@@ -13,8 +14,6 @@ from jaxprm.collision import (
     points_free,
 )
 from jaxprm.maps import GridMap
-
-from oracle import ObstacleOracle
 
 RES, ORIGIN = 0.5, (1.0, -2.0)
 
@@ -57,7 +56,10 @@ def test_segments_never_accept_collisions(seed, radius):
     )
     free = np.asarray(check.free)
     truth = np.array(
-        [oracle.segment_distance(p, q) > radius for p, q in zip(a, b)]
+        [
+            oracle.segment_distance(p, q) > radius
+            for p, q in zip(a, b, strict=True)
+        ]
     )
     assert not np.any(free & ~truth)
     if radius < RES:
@@ -95,11 +97,16 @@ def test_off_map_and_nonfinite_points_are_not_free():
     m = GridMap.from_occupancy(occ)
     pts = jnp.array([[-1.0, 5.0], [5.0, 11.0], [jnp.nan, 5.0], [5.0, 5.0]])
     assert np.asarray(points_free(m, pts, 0.1)).tolist() == [
-        False, False, False, True,
+        False,
+        False,
+        False,
+        True,
     ]
     seg = certify_segments(
-        m, jnp.array([[5.0, 5.0], [5.0, 5.0]]),
-        jnp.array([[5.0, 12.0], [jnp.inf, 5.0]]), 0.1,
+        m,
+        jnp.array([[5.0, 5.0], [5.0, 5.0]]),
+        jnp.array([[5.0, 12.0], [jnp.inf, 5.0]]),
+        0.1,
     )
     assert not np.asarray(seg.free).any()
 

@@ -20,7 +20,9 @@ def test_dense_candidates_equal_argsort(seed):
     rng = np.random.default_rng(seed)
     xy = rng.uniform(0, 100, size=(300, 2)).astype(np.float32)
     valid = rng.random(300) > 0.1
-    idx, dist = roadmap.dense_candidates(jnp.asarray(xy), jnp.asarray(valid), 12)
+    idx, dist = roadmap.dense_candidates(
+        jnp.asarray(xy), jnp.asarray(valid), 12
+    )
     ref_d, ref_i = brute_knn(xy.astype(np.float64), valid, 12)
     v = valid
     np.testing.assert_allclose(np.asarray(dist)[v], ref_d[v], rtol=1e-5)
@@ -43,8 +45,13 @@ def test_grid_candidates_equal_dense_where_exact(seed):
         static_argnames=("n_candidates", "levels", "table", "capacity"),
     )
     idx, dist, exact = f(
-        jnp.asarray(xy), jnp.asarray(valid), n_candidates=c,
-        cell_size=1.0, levels=6, table=40, capacity=24,
+        jnp.asarray(xy),
+        jnp.asarray(valid),
+        n_candidates=c,
+        cell_size=1.0,
+        levels=6,
+        table=40,
+        capacity=24,
     )
     d_idx, d_dist = roadmap.dense_candidates(
         jnp.asarray(xy), jnp.asarray(valid), c
@@ -57,8 +64,13 @@ def test_grid_candidates_equal_dense_where_exact(seed):
     # Any inexact node is reported: with one level and a tiny capacity
     # nearly all are, and never silently.
     _, dist1, exact1 = f(
-        jnp.asarray(xy), jnp.asarray(valid), n_candidates=c,
-        cell_size=2.0, levels=1, table=40, capacity=2,
+        jnp.asarray(xy),
+        jnp.asarray(valid),
+        n_candidates=c,
+        cell_size=2.0,
+        levels=1,
+        table=40,
+        capacity=2,
     )
     wrong = ~np.isclose(np.asarray(dist1), np.asarray(d_dist)).all(1)
     assert not np.any(wrong & np.asarray(exact1) & valid)
@@ -88,7 +100,9 @@ def test_eq1_scoring_matches_numpy():
     xy = rng.uniform(0, 10, size=(n, 2)).astype(np.float32)
     goal = np.array([9.0, 9.0], np.float32)
     valid = np.ones(n, bool)
-    cand, dist = roadmap.dense_candidates(jnp.asarray(xy), jnp.asarray(valid), c)
+    cand, dist = roadmap.dense_candidates(
+        jnp.asarray(xy), jnp.asarray(valid), c
+    )
     h = np.abs(xy - goal).sum(1)  # Manhattan
     k_node = rng.integers(1, k_max + 1, size=n).astype(np.int32)
     nbr, _ = roadmap.select_neighbors(
@@ -109,4 +123,7 @@ def test_count_undirected():
     nbr = np.array([[1, 2], [0, 4], [4, 4], [2, 4]], np.int32)
     weight = np.where(nbr < n, 1.0, np.inf).astype(np.float32)
     # Edges: 0-1 (twice), 0-2, 3-2.
-    assert int(roadmap.count_undirected(jnp.asarray(nbr), jnp.asarray(weight))) == 3
+    assert (
+        int(roadmap.count_undirected(jnp.asarray(nbr), jnp.asarray(weight)))
+        == 3
+    )
