@@ -26,7 +26,7 @@ import jax
 import jax.numpy as jnp
 
 from .collision import clearance_lower_bound
-from .maps import GridMap, safe_norm
+from .maps import GridMap
 
 # Segments no longer than this (metres) count as zero-length: their heading
 # is undefined and they are skipped by the angular metrics.
@@ -77,6 +77,33 @@ def _clean(points: jax.Array, count) -> tuple[jax.Array, jax.Array]:
     return pts, count
 
 
+def _ordered_sum(x: jax.Array) -> jax.Array:
+    """Sum over the last axis in a fixed pairwise order.
+
+    Only elementwise additions, so the result has the same bits whatever
+    the batch shape around it (XLA may order a reduction differently for
+    another shape, and a sharded batch has another shape per device).
+    """
+    n = x.shape[-1]
+    size = 1 << max(0, (n - 1).bit_length())
+    x = jnp.pad(x, [(0, 0)] * (x.ndim - 1) + [(0, size - n)])
+    while x.shape[-1] > 1:
+        x = x[..., 0::2] + x[..., 1::2]
+    return x[..., 0]
+
+
+def _norm(delta: jax.Array) -> jax.Array:
+    """|delta| of [..., 2], zero gradient at 0, the same bits in any batch.
+
+    The squares are rounded before they are added (the barrier keeps XLA
+    from fusing them into a multiply-add in some shapes only).
+    """
+    sq = jax.lax.optimization_barrier(delta * delta)
+    sq = sq[..., 0] + sq[..., 1]
+    nonzero = sq > 0
+    return jnp.where(nonzero, jnp.sqrt(jnp.where(nonzero, sq, 1.0)), 0.0)
+
+
 def _segments(pts: jax.Array, count: jax.Array):
     """Segment vectors, lengths and validity of a cleaned path.
 
@@ -85,7 +112,7 @@ def _segments(pts: jax.Array, count: jax.Array):
       valid vertices).
     """
     delta = pts[1:] - pts[:-1]
-    length = safe_norm(delta)
+    length = _norm(delta)
     valid = jnp.arange(pts.shape[0] - 1) + 1 < count
     return delta, length, valid
 
@@ -116,8 +143,12 @@ def _turns(pts: jax.Array, count: jax.Array):
     prev_c = jnp.maximum(prev, 0)
     a = delta[prev_c]
     b = delta
-    cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-    dot = jnp.sum(a * b, axis=-1)
+    # Products rounded before they are combined, as in `_norm`.
+    barrier = jax.lax.optimization_barrier
+    ab = barrier(a * b)
+    ab_swap = barrier(a * b[:, ::-1])
+    cross = ab_swap[:, 0] - ab_swap[:, 1]
+    dot = ab[:, 0] + ab[:, 1]
     # Where no turn is measured both may be zero; atan2(0, 0) is 0 anyway,
     # and the value is masked out.
     angle = jnp.abs(jnp.arctan2(cross, dot))
@@ -145,7 +176,7 @@ def path_length(points: jax.Array, count) -> jax.Array:
     """
     pts, count = _clean(points, count)
     _, length, valid = _segments(pts, count)
-    return jnp.sum(jnp.where(valid, length, 0.0))
+    return _ordered_sum(jnp.where(valid, length, 0.0))
 
 
 def smoothness(points: jax.Array, count) -> jax.Array:
@@ -166,8 +197,8 @@ def smoothness(points: jax.Array, count) -> jax.Array:
     pts, count = _clean(points, count)
     angle, _, _ = _turns(pts, count)
     _, length, valid = _segments(pts, count)
-    total = jnp.sum(jnp.where(valid, length, 0.0))
-    turn = jnp.degrees(jnp.sum(angle))
+    total = _ordered_sum(jnp.where(valid, length, 0.0))
+    turn = jnp.degrees(_ordered_sum(angle))
     return jnp.where(total > 0, turn / jnp.where(total > 0, total, 1.0), 0.0)
 
 

@@ -1160,7 +1160,8 @@ def plan_batch(
         `jax.sharding.Mesh` or a list of devices. With several devices the
         batch is split over them (`jaxprm.sharding`; padded to a multiple
         of the device count, the padding dropped) and the map replicated;
-        the results equal those of one device.
+        the results equal those of one device, except that the gradient
+        smoother can round differently for another per-device batch size.
 
     Returns:
       `PlanResult` with a leading axis B. A problem whose start or goal is

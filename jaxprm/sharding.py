@@ -6,8 +6,11 @@ on its slice of the batch, with no communication between devices, and the
 map is replicated (or split with the batch when there is one map per
 problem). A batch that is not a multiple of the device count is padded by
 repeating its last problem; the padding is dropped from the results. Each
-problem's result depends only on its own inputs, so a sharded run returns
-exactly what the unsharded one does.
+problem's result depends only on its own inputs: roadmaps, searches, raw
+and shortcut paths and their metrics are bit-identical to the unsharded
+run. The gradient smoother's float32 reductions may round differently for
+another per-device batch size, and its iterations can amplify that, so
+smoothed paths may differ slightly (each is still certified).
 
 Several processes (`jax.distributed.initialize`) each shard their own
 problems over their local devices; see `jaxprm.sweep` for how a sweep
