@@ -678,6 +678,10 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
             **certify,
         )
     nbr = jnp.where(jnp.isfinite(weight), nbr, n)
+    if not lazy:
+        nbr, weight = _add_direct_edge(
+            grid_map, xy, nbr, weight, start_ok & goal_ok, params, config
+        )
 
     h_search = h if astar else jnp.zeros_like(h)
     eta = params.eta if astar else jnp.float32(1.0)
@@ -709,6 +713,52 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
         edge_overflow=edge_check.overflow, knn_overflow=knn_inexact > 0,
         search_done=lazy_done, kept_roadmap=kept,
     )  # fmt: skip
+
+
+# Sphere-tracing steps and dense samples of the direct start-goal check: a
+# single segment, so it can afford many more than a roadmap edge.
+DIRECT_TRACE_STEPS = 64
+DIRECT_SAMPLES = 256
+
+
+def _add_direct_edge(grid_map, xy, nbr, weight, ok, params, config):
+    """Adds the straight start-goal edge to the roadmap when certified.
+
+    A sparse nearest-neighbour roadmap can leave start and goal in two
+    components even where the straight line between them is free (on an
+    empty map, for instance); the direct edge closes that gap. It takes an
+    empty slot of the start's row (else its last slot) and is weighed as
+    every edge (length times 1 + mu * clearance potential).
+
+    Returns:
+      (nbr, weight), both [N, K].
+    """
+    n, k = nbr.shape
+    check = certify_segments(
+        grid_map,
+        xy[:1],
+        xy[1:2],
+        params.radius,
+        trace_steps=DIRECT_TRACE_STEPS,
+        dense_samples=DIRECT_SAMPLES,
+        buffer_size=1,
+        window=config.window,
+        active=ok[None],
+    )
+    length = roadmap.segment_length(xy[0], xy[1])
+    phi = roadmap.clearance_potential(grid_map, xy[0], xy[1])
+    row = nbr[0]
+    empty = row == n
+    slot = jnp.where(jnp.any(empty), jnp.argmax(empty), k - 1)
+    add = (
+        check.free[0]
+        & ~jnp.any(row == 1)
+        & (length > 1e-3 * grid_map.resolution)
+    )
+    new_weight = length * (1.0 + params.mu * phi)
+    nbr = nbr.at[0, slot].set(jnp.where(add, 1, row[slot]))
+    weight = weight.at[0, slot].set(jnp.where(add, new_weight, weight[0, slot]))
+    return nbr, weight
 
 
 def _finish_plan(

@@ -485,10 +485,10 @@ def test_fuzz_planner_against_oracles(data):
     assert counts["success"] >= BATCH // 8, counts
     assert counts["failed"] >= BATCH // 20, counts
     assert counts["smoothed"] >= counts["success"] // 4, counts
-    # Plausible "no path": empty maps are solved, but for the few roadmaps
-    # that the sparse dynamic-k selection leaves disconnected (checked
-    # above for every failure); see README, Reliability.
-    assert counts["easy_failed"] <= 0.2 * counts["easy"], counts
+    # Plausible "no path": empty maps with clear endpoints are always solved
+    # (the certified direct start-goal edge joins a split roadmap).
+    assert counts["easy"] >= 8, counts
+    assert counts["easy_failed"] == 0, counts
 
 
 # ----------------------------------------------------------------------------
