@@ -47,7 +47,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .collision import certify_segments
-from .maps import GridMap, safe_norm, signed_distance_field, world_to_pixel
+from .maps import GridMap, bilinear_cell, safe_norm, signed_distance_field
 from .smoothing import (
     DEFAULT_SOFTNESS,
     DEFAULT_TEMPERATURE,
@@ -476,13 +476,7 @@ def _frame_sdf_at(sdf_stack, grid, xy, frame):
     flat = xy.reshape(-1, 2)
     f = frame.reshape(-1)
     h, w = grid.shape
-    pix = world_to_pixel(grid, flat)
-    hi = jnp.broadcast_to(jnp.array([w - 1, h - 1], pix.dtype), pix.shape)
-    pc = jnp.clip(pix, 0.0, hi)
-    excess = safe_norm(pix - pc) * grid.resolution
-    c0 = jnp.clip(jnp.floor(pc), 0.0, jnp.maximum(hi - 1.0, 0.0))
-    frac = pc - c0
-    i0 = c0.astype(jnp.int32)
+    i0, frac, excess = bilinear_cell(grid, flat)
     col0, row0 = i0[:, 0], i0[:, 1]
     col1 = jnp.minimum(col0 + 1, w - 1)
     row1 = jnp.minimum(row0 + 1, h - 1)

@@ -291,6 +291,29 @@ def _as_float(x) -> jax.Array:
     return x.astype(jnp.promote_types(x.dtype, jnp.float32))
 
 
+def bilinear_cell(grid_map: GridMap, xy):
+    """The cell and weights of a bilinear lookup at world points.
+
+    Points are clamped to the span of cell centres; the distance beyond it
+    is returned apart (the lookups subtract it).
+
+    Args:
+      grid_map: a single map (or one with the same geometry).
+      xy: [..., 2] world (x, y) in metres.
+
+    Returns:
+      (i0 [..., 2] int32 (column, row) of the lower corner, frac [..., 2]
+      in [0, 1], excess [...] metres beyond the clamped span).
+    """
+    h, w = grid_map.shape
+    p = world_to_pixel(grid_map, xy)
+    hi = jnp.broadcast_to(jnp.array([w - 1, h - 1], p.dtype), p.shape)
+    pc = jnp.clip(p, 0.0, hi)
+    excess = safe_norm(p - pc) * grid_map.resolution
+    c0 = jnp.clip(jnp.floor(pc), 0.0, jnp.maximum(hi - 1.0, 0.0))
+    return c0.astype(jnp.int32), pc - c0, excess
+
+
 def sdf_at(grid_map: GridMap, xy) -> jax.Array:
     """Bilinear lookup of the distance field at world points (metres).
 
@@ -306,13 +329,7 @@ def sdf_at(grid_map: GridMap, xy) -> jax.Array:
       [...] float32 distance-field value in metres.
     """
     h, w = grid_map.shape
-    p = world_to_pixel(grid_map, xy)
-    hi = jnp.broadcast_to(jnp.array([w - 1, h - 1], p.dtype), p.shape)
-    pc = jnp.clip(p, 0.0, hi)
-    excess = safe_norm(p - pc) * grid_map.resolution
-    c0 = jnp.clip(jnp.floor(pc), 0.0, jnp.maximum(hi - 1.0, 0.0))
-    frac = pc - c0
-    i0 = c0.astype(jnp.int32)
+    i0, frac, excess = bilinear_cell(grid_map, xy)
     col0, row0 = i0[..., 0], i0[..., 1]
     col1 = jnp.minimum(col0 + 1, w - 1)
     row1 = jnp.minimum(row0 + 1, h - 1)

@@ -75,7 +75,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from .maps import GridMap, safe_norm, sdf_at, world_to_pixel
+from .maps import GridMap, bilinear_cell, safe_norm, sdf_at
 from .metrics import MIN_SEGMENT_M
 
 # Temperature (1/m) of the log-sum-exp smooth maximum of 1/d_eff.
@@ -170,14 +170,8 @@ def _field_from_table(
     Returns:
       [...] distance-field value in metres.
     """
-    h, w = grid_map.shape
-    p = world_to_pixel(grid_map, xy)
-    hi = jnp.broadcast_to(jnp.array([w - 1, h - 1], p.dtype), p.shape)
-    pc = jnp.clip(p, 0.0, hi)
-    excess = safe_norm(p - pc) * grid_map.resolution
-    c0 = jnp.clip(jnp.floor(pc), 0.0, jnp.maximum(hi - 1.0, 0.0))
-    frac = pc - c0
-    i0 = c0.astype(jnp.int32)
+    _, w = grid_map.shape
+    i0, frac, excess = bilinear_cell(grid_map, xy)
     v = table[i0[..., 1] * w + i0[..., 0]]  # [..., 4]
     fx, fy = frac[..., 0], frac[..., 1]
     top = v[..., 0] * (1 - fx) + v[..., 1] * fx
