@@ -1262,6 +1262,21 @@ def _run_batch(keys, grid_map, starts, goals, params, config, map_axis, mesh):
     return sharding.unpad_batch(out, batch)
 
 
+def single_key(key) -> jax.Array:
+    """`key` as one PRNG key (typed, or uint32 [2]) for a one-problem call.
+
+    Raises:
+      ValueError: for a batch of keys or anything that is not a key.
+    """
+    key = jnp.asarray(key) if not isinstance(key, jax.Array) else key
+    if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
+        if key.shape != ():
+            raise ValueError(f"key must be a single key, got {key.shape}")
+    elif key.shape != (2,) or key.dtype != jnp.uint32:
+        raise ValueError("key must be a typed PRNG key or a uint32 [2] array")
+    return key
+
+
 def _xy(p) -> str:
     """(x, y) as plain floats, for messages."""
     return "(" + ", ".join(f"{float(v):g}" for v in p) + ")"
@@ -1347,17 +1362,7 @@ def plan(
             f"start {_xy(start)} and goal {_xy(goal)} are closer than "
             f"{MIN_SEPARATION_CELLS} cell ({tiny:g} m); they count as equal"
         )
-    key = jnp.asarray(key) if not isinstance(key, jax.Array) else key
-    if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
-        if key.shape != ():
-            raise ValueError(f"key must be a single key, got {key.shape}")
-        keys = key[None]
-    else:
-        if key.shape != (2,) or key.dtype != jnp.uint32:
-            raise ValueError(
-                "key must be a typed PRNG key or a uint32 [2] array"
-            )
-        keys = key[None]
+    keys = single_key(key)[None]
     for name, value in (
         ("radius", radius),
         ("eta", eta),

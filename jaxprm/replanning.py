@@ -62,7 +62,9 @@ from .planner import (
     _finish_plan,
     _host_path,
     _prepare_maps,
+    _xy,
     prepare_batch,
+    single_key,
 )
 from .roadmap import Roadmap
 
@@ -564,6 +566,18 @@ def _prepare(
     return keys, grid_map, prev, s, g, p, axes, views
 
 
+def _keywords(k, radius, eta, mu, score_weight, smoothing_weights) -> dict:
+    """The traced keyword parameters, by `prepare_batch`'s names."""
+    return dict(
+        k=k,
+        radius=radius,
+        eta=eta,
+        mu=mu,
+        score_weight=score_weight,
+        smoothing_weights=smoothing_weights,
+    )
+
+
 def replan_batch(
     roadmaps: Roadmap,
     grid_maps,
@@ -605,14 +619,7 @@ def replan_batch(
       ValueError: for shapes that disagree (roadmap vs config, maps, points)
         or invalid parameter values.
     """
-    params = dict(
-        k=k,
-        radius=radius,
-        eta=eta,
-        mu=mu,
-        score_weight=score_weight,
-        smoothing_weights=smoothing_weights,
-    )
+    params = _keywords(k, radius, eta, mu, score_weight, smoothing_weights)
     keys, grid_map, prev, s, g, p, axes, _ = _prepare(
         roadmaps,
         grid_maps,
@@ -695,9 +702,9 @@ def replan(
         if pt.shape != (2,):
             raise ValueError(f"{name} must be (x, y), got shape {pt.shape}")
         if not np.all(np.isfinite(pt)):
-            raise ValueError(f"{name}={tuple(pt)} must be finite")
+            raise ValueError(f"{name}={_xy(pt)} must be finite")
     if np.array_equal(start, goal):
-        raise ValueError(f"start equals goal: {tuple(start)}")
+        raise ValueError(f"start equals goal: {_xy(start)}")
     for name, value in (
         ("radius", radius),
         ("eta", eta),
@@ -707,22 +714,10 @@ def replan(
     ):
         if value is not None and np.ndim(value) != 0:
             raise ValueError(f"{name} must be a scalar for replan")
-    key = jnp.asarray(key) if not isinstance(key, jax.Array) else key
-    if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
-        if key.shape != ():
-            raise ValueError(f"key must be a single key, got {key.shape}")
-    elif key.shape != (2,) or key.dtype != jnp.uint32:
-        raise ValueError("key must be a typed PRNG key or a uint32 [2] array")
+    key = single_key(key)
     _check_roadmap(roadmap, config, ())
     roadmap = jax.tree.map(lambda x: jnp.asarray(x)[None], roadmap)
-    params = dict(
-        k=k,
-        radius=radius,
-        eta=eta,
-        mu=mu,
-        score_weight=score_weight,
-        smoothing_weights=smoothing_weights,
-    )
+    params = _keywords(k, radius, eta, mu, score_weight, smoothing_weights)
     keys, gm, prev, s, g, p, axes, views = _prepare(
         roadmap,
         grid_map,
