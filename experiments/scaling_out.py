@@ -59,25 +59,13 @@ def _rows(path: Path) -> dict[str, dict[str, str]]:
         return {r[KEY_COLUMN]: r for r in csv.DictReader(f)}
 
 
-# The Eq. 2 cost values are sums over the path whose float32 rounding may
-# depend on the batch shape; they are compared to this relative tolerance,
-# every other column bit for bit.
-ROUNDED_COLUMNS = ("cost_before", "cost_after")
-COST_RTOL = 1e-6
-
-
 def _same(a: dict, b: dict) -> bool:
     if a.keys() != b.keys():
         return False
     for key, row in a.items():
         other = b[key]
         for col, value in row.items():
-            if col in RUN_COLUMNS or value == other[col]:
-                continue
-            if col not in ROUNDED_COLUMNS:
-                return False
-            x, y = float(value), float(other[col])
-            if abs(x - y) > COST_RTOL * max(abs(x), abs(y)):
+            if col not in RUN_COLUMNS and value != other[col]:
                 return False
     return True
 
@@ -178,10 +166,8 @@ def main(argv=None) -> int:
         f"{machine}, shared machine. Warehouse reference problem, A*-PRM, "
         f"{args.seeds} plans in one chunk. ms/plan: amortised run time of "
         "the chunk (compile apart); wall: the whole command, with start-up "
-        "and compile. Rows are compared bit for bit in every input and "
-        "metric column, except the two Eq. 2 cost columns, whose float32 "
-        f"sums may round differently per device batch shape (relative "
-        f"tolerance {COST_RTOL:g}).\n\n"
+        "and compile. Rows are compared bit for bit in every input, path "
+        "and metric column (run columns such as timings apart).\n\n"
         "| run | ms/plan | wall s | rows identical to 1 device |\n"
         "|---|---|---|---|\n"
     )

@@ -424,6 +424,47 @@ def _pad_path(points: jax.Array, count: jax.Array, capacity: int):
     return points[jnp.minimum(idx, n - 1)]
 
 
+def _smoother(config):
+    """The per-problem smoothing arithmetic of `_smooth_stage`.
+
+    Returns fn(grid_map, points, count, weights, radius) -> (candidate
+    [M, 2], cost_before, cost_candidate), run one problem at a time under
+    vmap so its bits do not depend on the batch (see
+    `sharding.one_problem_at_a_time`); the certificate is applied outside.
+    """
+    m = config.num_waypoints
+
+    def smooth_one(grid_map, points, count, weights, radius):
+        count = jnp.maximum(count, 1)
+        before = smoothing.resample_path(points, count, m)
+
+        def cost_fn(q):
+            return smoothing.trajectory_cost(
+                q, grid_map, weights, radius=radius
+            )
+
+        cost_before = cost_fn(before)
+        if config.smoothing == "none":
+            return before, cost_before, cost_before
+        if config.smoothing == "bspline":
+            candidate = smoothing.bspline_path(points, count, m)
+        else:
+            optimizer = config.optimizer
+            if optimizer is None:
+                optimizer = optax.adam(smoothing.DEFAULT_LEARNING_RATE)
+            candidate = smoothing.smooth_path(
+                before,
+                grid_map,
+                optimizer=optimizer,
+                steps=config.smoothing_steps,
+                weights=weights,
+                radius=radius,
+            ).waypoints
+        return candidate, cost_before, cost_fn(candidate)
+
+    return sharding.one_problem_at_a_time(smooth_one)
+
+
 def _smooth_stage(grid_map, points, count, raw_length, params, config):
     """Path post-processing stage 2 with certification and fallback.
 
@@ -437,11 +478,9 @@ def _smooth_stage(grid_map, points, count, raw_length, params, config):
     m = config.num_waypoints
     capacity = max(config.path_capacity, m)
     has_path = count >= 2
-    before = smoothing.resample_path(points, jnp.maximum(count, 1), m)
-    cost_fn = lambda q: smoothing.trajectory_cost(  # noqa: E731
-        q, grid_map, params.weights, radius=params.radius
+    candidate, cost_before, cost_candidate = _smoother(config)(
+        grid_map, points, count, params.weights, params.radius
     )
-    cost_before = cost_fn(before)
     shortcut = _pad_path(points, count, capacity)
     if config.smoothing == "none":
         return (
@@ -449,23 +488,9 @@ def _smooth_stage(grid_map, points, count, raw_length, params, config):
             count,
             jnp.array(False),
             jnp.array(False),
-            (cost_before),
+            cost_before,
             cost_before,
         )
-    if config.smoothing == "bspline":
-        candidate = smoothing.bspline_path(points, jnp.maximum(count, 1), m)
-    else:
-        optimizer = config.optimizer
-        if optimizer is None:
-            optimizer = optax.adam(smoothing.DEFAULT_LEARNING_RATE)
-        candidate = smoothing.smooth_path(
-            before,
-            grid_map,
-            optimizer=optimizer,
-            steps=config.smoothing_steps,
-            weights=params.weights,
-            radius=params.radius,
-        ).waypoints
     check = certify_segments(
         grid_map,
         candidate[:-1],
@@ -480,7 +505,7 @@ def _smooth_stage(grid_map, points, count, raw_length, params, config):
     shorter = metrics.path_length(candidate, m_count) <= raw_length
     accept = has_path & jnp.all(check.free) & shorter
     accept &= jnp.all(jnp.isfinite(candidate))
-    cost_after = jnp.where(accept, cost_fn(candidate), cost_before)
+    cost_after = jnp.where(accept, cost_candidate, cost_before)
     out = jnp.where(accept, _pad_path(candidate, m_count, capacity), shortcut)
     return (
         out,
@@ -1210,8 +1235,7 @@ def plan_batch(
         `jax.sharding.Mesh` or a list of devices. With several devices the
         batch is split over them (`jaxprm.sharding`; padded to a multiple
         of the device count, the padding dropped) and the map replicated;
-        the results equal those of one device, except that the gradient
-        smoother can round differently for another per-device batch size.
+        the results are bit-identical to those of one device.
 
     Returns:
       `PlanResult` with a leading axis B. A problem whose start or goal is

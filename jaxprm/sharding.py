@@ -6,11 +6,10 @@ on its slice of the batch, with no communication between devices, and the
 map is replicated (or split with the batch when there is one map per
 problem). A batch that is not a multiple of the device count is padded by
 repeating its last problem; the padding is dropped from the results. Each
-problem's result depends only on its own inputs: roadmaps, searches, raw
-and shortcut paths and their metrics are bit-identical to the unsharded
-run. The gradient smoother's float32 reductions may round differently for
-another per-device batch size, and its iterations can amplify that, so
-smoothed paths may differ slightly (each is still certified).
+problem's result depends only on its own inputs and is bit-identical to
+the unsharded run: the smoothing stage, whose float32 arithmetic XLA would
+otherwise fuse differently per batch size, runs one problem at a time
+(`one_problem_at_a_time`).
 
 Several processes (`jax.distributed.initialize`) each shard their own
 problems over their local devices; see `jaxprm.sweep` for how a sweep
@@ -23,6 +22,7 @@ import functools
 from collections.abc import Sequence
 
 import jax
+import jax.custom_batching
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
@@ -131,3 +131,34 @@ def place(tree, mesh: Mesh, split: bool):
     """Puts `tree` on the mesh: split along the batch axis, or replicated."""
     spec = PartitionSpec(BATCH_AXIS) if split else PartitionSpec()
     return jax.device_put(tree, NamedSharding(mesh, spec))
+
+
+def one_problem_at_a_time(fn):
+    """`fn` whose vmap runs it for one problem after another (`lax.map`).
+
+    XLA fuses a vmapped computation differently for different batch sizes,
+    and on a CPU a fused multiply-add rounds differently from a multiply
+    followed by an add, so a vmapped float32 result can depend on how many
+    problems share the call. Under the returned function's vmap rule every
+    problem runs the same unbatched program, so its result has the same
+    bits in any batch size, batch position or device split. Without vmap it
+    is `fn`. Arguments and results are pytrees of arrays; batched outputs
+    come back with the batch axis first.
+    """
+    wrapped = jax.custom_batching.custom_vmap(fn)
+
+    @wrapped.def_vmap
+    def _rule(axis_size, in_batched, *args):
+        leaves, tree = jax.tree.flatten(args)
+        flags = tree.flatten_up_to(tuple(in_batched))
+        pairs = list(zip(leaves, flags, strict=True))
+
+        def one(batched_leaves):
+            it = iter(batched_leaves)
+            full = [next(it) if b else x for x, b in pairs]
+            return wrapped(*jax.tree.unflatten(tree, full))
+
+        out = jax.lax.map(one, [x for x, b in pairs if b])
+        return out, jax.tree.map(lambda _: True, out)
+
+    return wrapped

@@ -742,30 +742,31 @@ def _take(tree, idx):
 
 
 def test_same_key_gives_the_same_bits():
-    config = PlannerConfig(
-        n_nodes=256, k_max=8, keep_roadmap=True, smoothing="none"
-    )
+    # The default gradient smoother included: it is the stage whose float32
+    # arithmetic XLA would otherwise fuse differently per batch size.
+    config = PlannerConfig(n_nodes=256, k_max=8, keep_roadmap=True)
     grid_map, occ = room_map(h=40, w=60, res=0.5, wall_col=30)
+    n = 64  # XLA fuses a batch of 64 differently from one of 5 or 1
     rng = np.random.default_rng(0)
     free = np.argwhere(~occ[2:-2, 2:-2]) + 2
     free = free[np.abs(free[:, 1] - 30) > 2]
-    cells = free[rng.choice(len(free), 20, replace=False)]
+    cells = free[rng.choice(len(free), 2 * n, replace=False)]
     xy = np.stack([(cells[:, 1] + 0.5) * 0.5, (39.5 - cells[:, 0]) * 0.5], 1)
-    starts, goals = xy[:10], xy[10:]
+    starts, goals = xy[:n], xy[n:]
     kw = dict(
-        k=rng.integers(4, 9, 10),
-        radius=rng.uniform(0.2, 0.35, 10),
-        eta=np.where(rng.random(10) < 0.5, 1.0, 1.5),
+        k=rng.integers(4, 9, n),
+        radius=rng.uniform(0.2, 0.35, n),
+        eta=np.where(rng.random(n) < 0.5, 1.0, 1.5),
     )
-    keys = jax.random.split(jax.random.key(42), 10)
+    keys = jax.random.split(jax.random.key(42), n)
     ref = jaxprm.plan_batch(grid_map, starts, goals, keys, config, **kw)
-    assert np.asarray(ref.success).sum() >= 5
+    assert np.asarray(ref.success).sum() >= n // 2
 
     # Across runs.
     again = jaxprm.plan_batch(grid_map, starts, goals, keys, config, **kw)
     assert _bits(again) == _bits(ref)
     # Across batch positions.
-    perm = rng.permutation(10)
+    perm = rng.permutation(n)
     shuffled = jaxprm.plan_batch(
         grid_map,
         starts[perm],
@@ -775,9 +776,9 @@ def test_same_key_gives_the_same_bits():
         **{name: v[perm] for name, v in kw.items()},
     )
     assert _bits(shuffled) == _bits(_take(ref, perm))
-    # Across batch sizes: 4 problems, then one alone.
-    part = np.array([7, 2, 9, 0])
-    four = jaxprm.plan_batch(
+    # Across batch sizes: 5 problems, then one alone.
+    part = np.array([7, 2, 9, 0, 33])
+    five = jaxprm.plan_batch(
         grid_map,
         starts[part],
         goals[part],
@@ -785,7 +786,7 @@ def test_same_key_gives_the_same_bits():
         config,
         **{name: v[part] for name, v in kw.items()},
     )
-    assert _bits(four) == _bits(_take(ref, part))
+    assert _bits(five) == _bits(_take(ref, part))
     one = jaxprm.plan(
         grid_map,
         starts[3],

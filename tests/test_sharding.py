@@ -9,10 +9,11 @@ import textwrap
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxprm import sharding
+from jaxprm import GridMap, sharding, smoothing
 from jaxprm.sweep import KEY_COLUMN, RUN_COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -31,7 +32,7 @@ SHARDED_SCRIPT = textwrap.dedent(
     occ[12, :17] = True
     one_map = GridMap.from_occupancy(occ)
     other = GridMap.from_occupancy(np.flipud(occ))
-    cfg = PlannerConfig(n_nodes=64, k_max=6, method="prm", smoothing="none")
+    cfg = PlannerConfig(n_nodes=64, k_max=6, method="prm")  # smoothed
     b = 7
     rng = np.random.default_rng(3)
     starts = np.array([2.0, 2.0]) + rng.uniform(0, 2, (b, 2))
@@ -115,6 +116,50 @@ def test_mesh_arguments():
         sharding.as_mesh(two_axes)
     with pytest.raises(ValueError, match="mesh must be"):
         sharding.as_mesh("gpu")
+
+
+def test_one_problem_at_a_time_has_the_same_bits_in_any_batch():
+    # The Eq. 2 cost and its gradient: float32 chains whose vmapped
+    # fusion (and so rounding) depends on the batch shape.
+    occ = np.zeros((40, 60), bool)
+    occ[10:30, 28:32] = True
+    grid_map = GridMap.from_occupancy(occ, 0.5)
+    rng = np.random.default_rng(0)
+    b, m = 64, 128
+    t = np.linspace(0.0, 1.0, m)[None, :, None]
+    a = rng.uniform([2, 2], [28, 18], (b, 2))[:, None]
+    z = rng.uniform([2, 2], [28, 18], (b, 2))[:, None]
+    paths = a * (1 - t) + z * t + rng.normal(0, 0.3, (b, m, 2)) * t * (1 - t)
+    paths = jnp.asarray(paths, jnp.float32)
+    radius = jnp.asarray(rng.uniform(0.1, 0.3, b), jnp.float32)
+
+    def cost_and_grad(q, r, gm):
+        cost = lambda q: smoothing.trajectory_cost(q, gm, radius=r)  # noqa
+        return {"cost": cost(q), "grad": jax.grad(cost)(q)}
+
+    one = sharding.one_problem_at_a_time(cost_and_grad)
+    batched = jax.jit(jax.vmap(one, in_axes=(0, 0, None)))
+    ref = jax.device_get(batched(paths, radius, grid_map))
+    alone = jax.jit(one)
+    for i in (0, 5, 63):
+        got = jax.device_get(alone(paths[i], radius[i], grid_map))
+        for name in ("cost", "grad"):
+            assert np.array_equal(got[name], ref[name][i]), (i, name)
+    for size in (1, 5, 16):
+        part = jax.device_get(batched(paths[:size], radius[:size], grid_map))
+        for name in ("cost", "grad"):
+            assert np.array_equal(part[name], ref[name][:size]), size
+    # A second vmap level, the radius shared by the inner one.
+    nested = jax.jit(
+        jax.vmap(jax.vmap(one, in_axes=(0, None, None)), in_axes=(0, 0, None))
+    )
+    grid = jax.device_get(
+        nested(paths.reshape(8, 8, m, 2), radius[::8], grid_map)
+    )
+    for i, j in ((0, 0), (3, 5), (7, 7)):
+        got = jax.device_get(alone(paths[8 * i + j], radius[8 * i], grid_map))
+        assert np.array_equal(got["cost"], grid["cost"][i, j])
+        assert np.array_equal(got["grad"], grid["grad"][i, j])
 
 
 def _free_port() -> int:
