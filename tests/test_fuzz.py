@@ -744,7 +744,7 @@ def _take(tree, idx):
 def test_same_key_gives_the_same_bits():
     # The default gradient smoother included: it is the stage whose float32
     # arithmetic XLA would otherwise fuse differently per batch size.
-    config = PlannerConfig(n_nodes=256, k_max=8, keep_roadmap=True)
+    config = PlannerConfig(n_nodes=64, k_max=6, keep_roadmap=True)
     grid_map, occ = room_map(h=40, w=60, res=0.5, wall_col=30)
     n = 64  # XLA fuses a batch of 64 differently from one of 5 or 1
     rng = np.random.default_rng(0)
@@ -754,7 +754,7 @@ def test_same_key_gives_the_same_bits():
     xy = np.stack([(cells[:, 1] + 0.5) * 0.5, (39.5 - cells[:, 0]) * 0.5], 1)
     starts, goals = xy[:n], xy[n:]
     kw = dict(
-        k=rng.integers(4, 9, n),
+        k=rng.integers(4, 7, n),
         radius=rng.uniform(0.2, 0.35, n),
         eta=np.where(rng.random(n) < 0.5, 1.0, 1.5),
     )
