@@ -41,7 +41,7 @@ def _env(devices: int) -> dict[str, str]:
 
 def _sweep_cmd(args, out: Path) -> list[str]:
     return [
-        sys.executable, "-m", "jaxprm.sweep",
+        sys.executable, "-m", "jaxprm", "sweep",
         "--map", str(ROOT / "maps/warehouse.yaml"),
         "--methods", "astar-prm",
         "--nodes", str(args.nodes),
@@ -140,7 +140,7 @@ def main(argv=None) -> int:
     if any(proc.wait() != 0 for proc in procs):
         raise SystemExit("a distributed sweep process failed")
     subprocess.run(
-        [sys.executable, "-m", "jaxprm.report", str(out)],
+        [sys.executable, "-m", "jaxprm", "report", str(out)],
         env=_env(1),
         check=True,
         stdout=subprocess.DEVNULL,

@@ -33,6 +33,10 @@ import numpy as np
 
 # Squared distances stay exact in int32 for maps up to this many cells a side.
 MAX_MAP_SIDE = 30_000
+# Row distance (cells) that stands for "no target in this row" in the EDT:
+# above every real one (< MAX_MAP_SIDE + 2 with the padding) and small
+# enough that its square plus the square of any column offset fits int32.
+NO_TARGET_CELLS = 32_768
 
 
 @jax.tree_util.register_dataclass
@@ -198,13 +202,13 @@ def _squared_edt(target: jax.Array) -> jax.Array:
       target: [H, W] bool.
 
     Returns:
-      [H, W] int32 squared distances; a value of at least (H + W)^2 where the
-      grid has no target.
+      [H, W] int32 squared distances; a value of at least
+      min(H + W, NO_TARGET_CELLS)^2 where the grid has no target.
     """
     transpose = target.shape[0] > target.shape[1]
     t = target.T if transpose else target
     h = t.shape[0]
-    sentinel = t.shape[0] + t.shape[1]
+    sentinel = min(t.shape[0] + t.shape[1], NO_TARGET_CELLS)
     d_row = _row_distance(t, sentinel)  # [h, w]
     f = d_row * d_row
     ks = jnp.arange(h, dtype=jnp.int32)
@@ -234,13 +238,13 @@ def signed_distance_field(occupancy: jax.Array) -> jax.Array:
 
     Returns:
       [H, W] float32. Where a grid has no free cell at all, occupied cells
-      hold -(H + W).
+      hold -min(H + W, NO_TARGET_CELLS).
     """
     occ = jnp.pad(occupancy.astype(bool), 1, constant_values=True)
     to_occupied = _squared_edt(occ)[1:-1, 1:-1]
     to_free = _squared_edt(~occ)[1:-1, 1:-1]
     h, w = occupancy.shape
-    cap = float(h + w)
+    cap = float(min(h + w, NO_TARGET_CELLS))
     pos = jnp.sqrt(to_occupied.astype(jnp.float32))
     neg = jnp.minimum(jnp.sqrt(to_free.astype(jnp.float32)), cap)
     return jnp.where(occupancy, -neg, pos)

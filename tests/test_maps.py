@@ -13,6 +13,7 @@ import scipy.ndimage as ndi
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from jaxprm import maps
 from jaxprm.map_files import read_map_data
 from jaxprm.maps import (
     GridMap,
@@ -93,6 +94,18 @@ def test_sdf_matches_scipy_on_random_grids(occ):
         np.testing.assert_allclose(
             got, reference_sdf(occ), rtol=0, atol=TOL_CELLS
         )
+
+
+def test_edt_arithmetic_fits_int32_at_the_largest_map():
+    """The squared "no target" row distance plus the largest squared column
+    offset (MAX_MAP_SIDE + 2 padded cells) stays below 2^31, and the
+    sentinel exceeds every real row distance."""
+    side = maps.MAX_MAP_SIDE + 2
+    assert maps.NO_TARGET_CELLS > side
+    assert maps.NO_TARGET_CELLS**2 + side**2 < 2**31
+    # The sentinel in use: a grid with no target at all.
+    got = np.asarray(maps._squared_edt(jnp.zeros((3, 5), bool)))
+    assert (got >= 8**2).all()
 
 
 def test_sdf_eager_matches_jit():

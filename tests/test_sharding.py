@@ -197,7 +197,8 @@ def test_two_process_sweep_merges_to_the_single_process_rows(tmp_path):
             [
                 sys.executable,
                 "-m",
-                "jaxprm.sweep",
+                "jaxprm",
+                "sweep",
                 *sweep_args,
                 "--out",
                 str(tmp_path / "dist"),
@@ -225,7 +226,8 @@ def test_two_process_sweep_merges_to_the_single_process_rows(tmp_path):
         [
             sys.executable,
             "-m",
-            "jaxprm.sweep",
+            "jaxprm",
+            "sweep",
             *sweep_args,
             "--out",
             str(tmp_path / "single"),
@@ -245,7 +247,7 @@ def test_two_process_sweep_merges_to_the_single_process_rows(tmp_path):
     assert not set(shards[0]) & set(shards[1])
 
     report = subprocess.run(
-        [sys.executable, "-m", "jaxprm.report", str(tmp_path / "dist")],
+        [sys.executable, "-m", "jaxprm", "report", str(tmp_path / "dist")],
         env=_env(),
         capture_output=True,
         text=True,

@@ -84,7 +84,7 @@ def _env():
 
 def _sweep(args, script=None, **kw):
     cmd = [sys.executable]
-    cmd += [str(script)] if script else ["-m", "jaxprm.sweep"]
+    cmd += [str(script)] if script else ["-m", "jaxprm", "sweep"]
     return subprocess.run(
         cmd + args, env=_env(), capture_output=True, text=True, **kw
     )
