@@ -1,12 +1,14 @@
 """Benchmark: batched gradient smoothing of shortcut PRM paths.
 
 Times `jax.jit(jax.vmap(smooth_path))` on 64 paths x 128 waypoints x 200
-adam steps on the warehouse map (maps/warehouse.yaml when present, else a
-synthetic 550 x 897 map of rectangular racks with 1 m cells). Compile time
-is reported apart; the figure is the median of 5 timed runs. The paths are
-certified shortcut paths of a small host-side PRM (numpy + scipy, kept here
-so the benchmark does not depend on the planner), resampled to 128
-waypoints. Path quality before and after smoothing is printed as well.
+adam steps, and the same run one path after another as `plan_batch`
+smooths (`sharding.one_problem_at_a_time`), on the warehouse map
+(maps/warehouse.yaml when present, else a synthetic 550 x 897 map of
+rectangular racks with 1 m cells). Compile time is reported apart; the
+figure is the median of 5 timed runs. The paths are certified shortcut
+paths of a small host-side PRM (numpy + scipy, kept here so the benchmark
+does not depend on the planner), resampled to 128 waypoints. Path quality
+before and after smoothing is printed as well.
 
 Usage::
 
@@ -33,6 +35,7 @@ from scipy.spatial import cKDTree
 from jaxprm.collision import certify_segments, clearance_lower_bound
 from jaxprm.maps import GridMap
 from jaxprm.metrics import path_metrics
+from jaxprm.sharding import one_problem_at_a_time
 from jaxprm.smoothing import resample_path, smooth_path
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -206,6 +209,22 @@ def main() -> None:
         t0 = time.perf_counter()
         result = jax.block_until_ready(compiled(waypoints, grid_map, radius))
         times.append(time.perf_counter() - t0)
+    # As plan_batch runs it: one path after another under the vmap, so
+    # each path's bits do not depend on the batch.
+    one_by_one = jax.jit(
+        jax.vmap(
+            one_problem_at_a_time(lambda q, m, r: smooth(q, m, radius=r)),
+            (0, None, None),
+        )
+    )
+    t0 = time.perf_counter()
+    compiled_seq = one_by_one.lower(waypoints, grid_map, radius).compile()
+    compile_seq_s = time.perf_counter() - t0
+    times_seq = []
+    for _ in range(args.runs):
+        t0 = time.perf_counter()
+        seq = jax.block_until_ready(compiled_seq(waypoints, grid_map, radius))
+        times_seq.append(time.perf_counter() - t0)
     load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
 
     m = waypoints.shape[1]
@@ -233,6 +252,12 @@ def main() -> None:
     print(
         f"run: median {statistics.median(times):.3f} s of {args.runs} "
         f"(min {min(times):.3f}, max {max(times):.3f})"
+    )
+    print(
+        f"one path at a time (as in plan_batch): compile {compile_seq_s:.2f}"
+        f" s, run median {statistics.median(times_seq):.3f} s (min "
+        f"{min(times_seq):.3f}, max {max(times_seq):.3f}); cost "
+        f"{float(seq.cost_after.mean()):.1f}"
     )
     print(
         f"cost: mean {float(result.cost_before.mean()):.1f} -> "
