@@ -174,6 +174,19 @@ def _shortcut(grid_map, path, radius, check, pad: int = 64):
     return path[np.array(out)]
 
 
+def _timed(fn, inputs, runs: int):
+    """(compile seconds, run seconds per call, last result) of jit(fn)."""
+    t0 = time.perf_counter()
+    compiled = jax.jit(fn).lower(*inputs).compile()
+    compile_s = time.perf_counter() - t0
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        result = jax.block_until_ready(compiled(*inputs))
+        times.append(time.perf_counter() - t0)
+    return compile_s, times, result
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--paths", type=int, default=64)
@@ -197,34 +210,20 @@ def main() -> None:
         jnp.asarray(points), jnp.asarray(counts), args.waypoints
     )
     smooth = functools.partial(smooth_path, steps=args.steps)
-    run = jax.jit(
-        jax.vmap(lambda q, m, r: smooth(q, m, radius=r), (0, None, None))
-    )
+
+    def one(q, m, r):
+        return smooth(q, m, radius=r)
+
     radius = jnp.float32(args.smooth_radius)
-    t0 = time.perf_counter()
-    compiled = run.lower(waypoints, grid_map, radius).compile()
-    compile_s = time.perf_counter() - t0
-    times = []
-    for _ in range(args.runs):
-        t0 = time.perf_counter()
-        result = jax.block_until_ready(compiled(waypoints, grid_map, radius))
-        times.append(time.perf_counter() - t0)
+    inputs = (waypoints, grid_map, radius)
+    compile_s, times, result = _timed(
+        jax.vmap(one, (0, None, None)), inputs, args.runs
+    )
     # As plan_batch runs it: one path after another under the vmap, so
     # each path's bits do not depend on the batch.
-    one_by_one = jax.jit(
-        jax.vmap(
-            one_problem_at_a_time(lambda q, m, r: smooth(q, m, radius=r)),
-            (0, None, None),
-        )
+    compile_seq_s, times_seq, seq = _timed(
+        jax.vmap(one_problem_at_a_time(one), (0, None, None)), inputs, args.runs
     )
-    t0 = time.perf_counter()
-    compiled_seq = one_by_one.lower(waypoints, grid_map, radius).compile()
-    compile_seq_s = time.perf_counter() - t0
-    times_seq = []
-    for _ in range(args.runs):
-        t0 = time.perf_counter()
-        seq = jax.block_until_ready(compiled_seq(waypoints, grid_map, radius))
-        times_seq.append(time.perf_counter() - t0)
     load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
 
     m = waypoints.shape[1]
