@@ -41,6 +41,7 @@ machine they are provisional.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import json
 import math
@@ -232,6 +233,33 @@ def _jax_setup(spec: dict):
     return jax, import_s
 
 
+# The phases JAX reports for a jit call it has to compile.
+COMPILE_EVENTS = (
+    "/jax/core/compile/jaxpr_trace_duration",
+    "/jax/core/compile/jaxpr_to_mlir_module_duration",
+    "/jax/core/compile/backend_compile_duration",
+)
+
+
+@contextlib.contextmanager
+def _compile_seconds():
+    """Yields a one-element list that holds, on exit, the seconds JAX
+    spent tracing, lowering and compiling inside the block."""
+    import jax
+
+    total = [0.0]
+
+    def listener(event, duration, **_):
+        if event in COMPILE_EVENTS:
+            total[0] += duration
+
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    try:
+        yield total
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listener)
+
+
 def _jax_info(jax) -> dict:
     return dict(
         jax=jax.__version__,
@@ -296,7 +324,8 @@ def worker_jaxprm(spec: dict) -> dict:
         jax.block_until_ready(result)
         return time.perf_counter() - t, result
 
-    first_s, result = call(0)
+    with _compile_seconds() as compile_s:
+        first_s, result = call(0)
     record(result)
     runs = []
     t_all = time.perf_counter()
@@ -326,6 +355,7 @@ def worker_jaxprm(spec: dict) -> dict:
         map_load_s=load_s,
         first_call_s=first_s,
         compile_s_est=max(first_s - run_s, 0.0),
+        compile_s=compile_s[0],
         run_s=runs,
         run_s_median=run_s,
         ms_per_plan=1e3 * run_s / batch,
@@ -775,6 +805,7 @@ def _batch_row(system: str, method: str, batch: int, res: dict) -> dict:
         batch=batch,
         first_call_s=res["first_call_s"],
         compile_s_est=res["compile_s_est"],
+        compile_s=res.get("compile_s"),
         run_ms_per_call=1e3 * res["run_s_median"],
         runs=len(res["run_s"]),
         ms_per_plan=res["ms_per_plan"],
@@ -957,10 +988,14 @@ def render_markdown(report: dict) -> str:
         "Baselines run sequentially, median over seeds. Ratio = jaxprm ms "
         "per plan / baseline ms per plan (below 1: jaxprm is faster).",
         "",
-        "| system | batch | first call (s) | compile est. (s) | run (ms/call) "
-        "| ms/plan | plans/s | peak RSS (MiB) | / numpy | / OMPL | "
-        "x faster than numpy | x faster than OMPL |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "Compile = what JAX reports for the first call (tracing, lowering "
+        "and XLA compilation; `jax.monitoring` durations); compile est. = "
+        "first call - run.",
+        "",
+        "| system | batch | first call (s) | compile (s) | compile est. (s) "
+        "| run (ms/call) | ms/plan | plans/s | peak RSS (MiB) | / numpy | "
+        "/ OMPL | x faster than numpy | x faster than OMPL |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     base = report["baselines"]
     np_ms = base.get("numpy_ms")
@@ -971,7 +1006,7 @@ def render_markdown(report: dict) -> str:
         if r.get("error"):
             lines.append(
                 f"| {r['system']} | {r.get('batch', '-')} | failed: "
-                f"{r['error'][:60]!r} |  |  |  |  |  |  |  |  |  |"
+                f"{r['error'][:60]!r} |  |  |  |  |  |  |  |  |  |  |"
             )
             continue
         ms = r["ms_per_plan"]
@@ -990,6 +1025,7 @@ def render_markdown(report: dict) -> str:
                     r["system"],
                     _fmt(r.get("batch")),
                     _fmt(r.get("first_call_s")),
+                    _fmt(r.get("compile_s")),
                     _fmt(r.get("compile_s_est")),
                     _fmt(r.get("run_ms_per_call")),
                     _fmt(ms),
@@ -1630,6 +1666,9 @@ def build_targets(
             else:
                 out.append((name, goal, "not measured"))
     compiles = [
+        r["compile_s"] for r in batch_results.values() if r["batch"] > 0
+    ]
+    estimates = [
         r["compile_s_est"] for r in batch_results.values() if r["batch"] > 0
     ]
     if compiles:
@@ -1637,7 +1676,9 @@ def build_targets(
             (
                 "compile time of one configuration",
                 "<= 10 s",
-                f"{min(compiles):.1f}-{max(compiles):.1f} s (first call - run)",
+                f"{min(compiles):.1f}-{max(compiles):.1f} s (JAX's trace, "
+                f"lower and compile; first call - run: "
+                f"{min(estimates):.1f}-{max(estimates):.1f} s)",
             )
         )
     for system in ("jaxprm astar-prm", "jaxprm prm"):
