@@ -143,7 +143,9 @@ def one_problem_at_a_time(fn):
     problem runs the same unbatched program, so its result has the same
     bits in any batch size, batch position or device split. Without vmap it
     is `fn`. Arguments and results are pytrees of arrays; batched outputs
-    come back with the batch axis first.
+    come back with the batch axis first. Like every `custom_vmap` function
+    it has no reverse-mode derivative: differentiate `fn` itself (as
+    `experiments/smoothing.py` differentiates `smoothing.smooth_path`).
     """
     wrapped = jax.custom_batching.custom_vmap(fn)
 
