@@ -38,7 +38,6 @@ import argparse
 import csv
 import math
 import os
-import platform
 import statistics
 import sys
 import time
@@ -55,6 +54,7 @@ from jaxprm.planner import _host_clearance
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
+from bench import cpu_model  # noqa: E402  (experiments/ is on the path)
 from oracle import ObstacleOracle  # noqa: E402
 
 MAP = ROOT / "maps/warehouse.yaml"
@@ -101,16 +101,6 @@ SHELF_GAPS = [
     ((225.0, 430.0, 235.0, 505.0), 30.0, 400.0),
     ((600.0, 60.0, 612.0, 200.0), 50.0, 400.0),
 ]
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def machine() -> str:

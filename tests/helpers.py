@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
 
 from jaxprm.maps import GridMap
 
@@ -32,3 +34,19 @@ def random_block_map(rng, h=40, w=50, n_blocks=12, res=1.0):
         r0, c0 = rng.integers(0, h - 3), rng.integers(0, w - 3)
         occ[r0 : r0 + rng.integers(1, 8), c0 : c0 + rng.integers(1, 8)] = True
     return occ
+
+
+def roadmap_dijkstra(rm, source=0):
+    """scipy Dijkstra costs from `source` on a roadmap's undirected edges."""
+    nbr = np.asarray(rm.nbr)
+    w = np.asarray(rm.weight, np.float64)
+    n = nbr.shape[0]
+    ok = (nbr < n) & np.isfinite(w)
+    u, j = np.nonzero(ok)
+    v = nbr[u, j]
+    mat = np.full((n, n), np.inf)
+    np.minimum.at(mat, (u, v), w[u, j])
+    np.minimum.at(mat, (v, u), w[u, j])
+    fin = np.isfinite(mat)
+    graph = coo_matrix((mat[fin], np.nonzero(fin)), shape=(n, n)).tocsr()
+    return dijkstra(graph, indices=source)

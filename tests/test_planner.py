@@ -4,10 +4,8 @@ flags and input validation."""
 import jax
 import numpy as np
 import pytest
-from helpers import room_map, walled_goal_map
+from helpers import roadmap_dijkstra, room_map, walled_goal_map
 from oracle import ObstacleOracle
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import dijkstra
 
 import jaxprm
 from jaxprm import PlannerConfig, Status, plan, plan_batch, search
@@ -26,21 +24,6 @@ def cfg(**kw):
     base = dict(n_nodes=256, k_max=8, keep_roadmap=True, smoothing="none")
     base.update(kw)
     return PlannerConfig(**base)
-
-
-def roadmap_dijkstra(rm, source=0):
-    nbr = np.asarray(rm.nbr)
-    w = np.asarray(rm.weight, np.float64)
-    n = nbr.shape[0]
-    ok = (nbr < n) & np.isfinite(w)
-    u, j = np.nonzero(ok)
-    v = nbr[u, j]
-    mat = np.full((n, n), np.inf)
-    np.minimum.at(mat, (u, v), w[u, j])
-    np.minimum.at(mat, (v, u), w[u, j])
-    fin = np.isfinite(mat)
-    graph = coo_matrix((mat[fin], np.nonzero(fin)), shape=(n, n)).tocsr()
-    return dijkstra(graph, indices=source)
 
 
 @pytest.mark.parametrize("method", ["astar-prm", "prm", "lazy-prm"])

@@ -5,10 +5,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import room_map
+from helpers import roadmap_dijkstra, room_map
 from oracle import ObstacleOracle
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import dijkstra
 
 from jaxprm import (
     GridMap,
@@ -28,21 +26,6 @@ CONFIG = ReplanConfig(
     PlannerConfig(n_nodes=256, k_max=8, keep_roadmap=True, smoothing="none"),
     repair_nodes=16,
 )
-
-
-def roadmap_dijkstra(rm, source):
-    nbr = np.asarray(rm.nbr)
-    w = np.asarray(rm.weight, np.float64)
-    n = nbr.shape[0]
-    ok = (nbr < n) & np.isfinite(w)
-    u, j = np.nonzero(ok)
-    v = nbr[u, j]
-    mat = np.full((n, n), np.inf)
-    np.minimum.at(mat, (u, v), w[u, j])
-    np.minimum.at(mat, (v, u), w[u, j])
-    fin = np.isfinite(mat)
-    graph = coo_matrix((mat[fin], np.nonzero(fin)), shape=(n, n)).tocsr()
-    return dijkstra(graph, indices=source)
 
 
 def one(tree, i):
