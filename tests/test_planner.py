@@ -61,23 +61,26 @@ def test_paths_are_collision_free_and_exact_at_ends(room, method):
 @pytest.mark.parametrize("method", ["astar-prm", "prm"])
 def test_costs_equal_scipy_dijkstra(room, method):
     grid_map, _ = room
-    res = plan(
+    # The batch shape of the test above: its compiled plan is reused.
+    keys = jax.random.split(jax.random.key(3), 10)
+    res = plan_batch(
         grid_map,
-        START,
-        GOAL,
-        jax.random.key(3),
+        [START] * 10,
+        [GOAL] * 10,
+        keys,
         cfg(method=method),
         radius=RADIUS,
     )
-    rm = res.roadmap
-    ref = roadmap_dijkstra(rm)
-    np.testing.assert_allclose(float(res.cost), ref[1], rtol=1e-5)
-    # Without pruning the relaxation equals Dijkstra at every node.
-    full = search.relax(rm.nbr, rm.weight, 0, 1)
-    got = np.asarray(full.cost, np.float64)
-    assert np.array_equal(np.isfinite(got), np.isfinite(ref))
-    fin = np.isfinite(ref)
-    np.testing.assert_allclose(got[fin], ref[fin], rtol=1e-5)
+    relax_all = jax.jit(lambda nbr, w: search.relax(nbr, w, 0, 1).cost)
+    for i in range(10):
+        rm = jax.tree.map(lambda x, i=i: x[i], res.roadmap)
+        ref = roadmap_dijkstra(rm)
+        np.testing.assert_allclose(float(res.cost[i]), ref[1], rtol=1e-5)
+        # Without pruning the relaxation equals Dijkstra at every node.
+        got = np.asarray(relax_all(rm.nbr, rm.weight), np.float64)
+        assert np.array_equal(np.isfinite(got), np.isfinite(ref))
+        fin = np.isfinite(ref)
+        np.testing.assert_allclose(got[fin], ref[fin], rtol=1e-5)
 
 
 def test_batch_equals_single_plans_and_one_compile(room):
@@ -342,34 +345,42 @@ def test_smoothing_in_the_pipeline_is_certified(room, smoother):
 
 def test_lazy_prm_drops_colliding_edges(room):
     grid_map, _ = room
-    res = plan(
-        grid_map,
-        START,
-        GOAL,
-        jax.random.key(3),
-        cfg(method="lazy-prm"),
-        radius=RADIUS,
-    )
-    assert bool(res.success)
-    rm = res.roadmap
-    # Every edge left in the returned roadmap was certified.
-    nbr, w = np.asarray(rm.nbr), np.asarray(rm.weight)
-    n = nbr.shape[0]
-    u, j = np.nonzero((nbr < n) & np.isfinite(w))
-    xy = np.asarray(rm.nodes)
-    check = jaxprm.certify_segments(
-        grid_map, xy[u], xy[nbr[u, j]], RADIUS, buffer_size=len(u)
-    )
+    # The batch shape of the first test: its compiled plans are reused.
+    keys = jax.random.split(jax.random.key(3), 10)
+
+    def run(method):
+        return plan_batch(
+            grid_map,
+            [START] * 10,
+            [GOAL] * 10,
+            keys,
+            cfg(method=method),
+            radius=RADIUS,
+        )
+
+    res = run("lazy-prm")
+    ok = np.asarray(res.success)
+    assert ok.sum() >= 7
+    # Every edge left in the returned roadmaps was certified (one check).
+    a, b = [], []
+    for i in range(10):
+        nbr, w = (
+            np.asarray(res.roadmap.nbr[i]),
+            np.asarray(res.roadmap.weight[i]),
+        )
+        n = nbr.shape[0]
+        u, j = np.nonzero((nbr < n) & np.isfinite(w))
+        xy = np.asarray(res.roadmap.nodes[i])
+        a.append(xy[u])
+        b.append(xy[nbr[u, j]])
+    a, b = np.concatenate(a), np.concatenate(b)
+    check = jaxprm.certify_segments(grid_map, a, b, RADIUS, buffer_size=len(a))
     assert np.asarray(check.free).all()
     # Same samples and candidates as PRM: once every edge of its path is
     # certified, its cost is PRM's optimum (PRM's roadmap holds all free
     # candidate edges; the lazy one keeps every edge not found blocked).
-    prm = plan(
-        grid_map,
-        START,
-        GOAL,
-        jax.random.key(3),
-        cfg(method="prm"),
-        radius=RADIUS,
+    prm = run("prm")
+    assert np.array_equal(ok, np.asarray(prm.success))
+    np.testing.assert_allclose(
+        np.asarray(res.cost)[ok], np.asarray(prm.cost)[ok], rtol=1e-5
     )
-    np.testing.assert_allclose(float(res.cost), float(prm.cost), rtol=1e-5)
