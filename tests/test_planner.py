@@ -26,12 +26,11 @@ def cfg(**kw):
     return PlannerConfig(**base)
 
 
-@pytest.mark.parametrize("method", ["astar-prm", "prm", "lazy-prm"])
-def test_paths_are_collision_free_and_exact_at_ends(room, method):
-    grid_map, occ = room
-    oracle = ObstacleOracle(occ, 0.5)
-    keys = jax.random.split(jax.random.key(0), 10)
-    res = plan_batch(
+def plan_ten(grid_map, seed, method):
+    """10 plans of the reference room problem: one compile per method,
+    shared by the tests below."""
+    keys = jax.random.split(jax.random.key(seed), 10)
+    return plan_batch(
         grid_map,
         [START] * 10,
         [GOAL] * 10,
@@ -39,6 +38,13 @@ def test_paths_are_collision_free_and_exact_at_ends(room, method):
         cfg(method=method),
         radius=RADIUS,
     )
+
+
+@pytest.mark.parametrize("method", ["astar-prm", "prm", "lazy-prm"])
+def test_paths_are_collision_free_and_exact_at_ends(room, method):
+    grid_map, occ = room
+    oracle = ObstacleOracle(occ, 0.5)
+    res = plan_ten(grid_map, 0, method)
     ok = np.asarray(res.success)
     assert ok.mean() >= 0.7
     for i in np.nonzero(ok)[0]:
@@ -61,16 +67,7 @@ def test_paths_are_collision_free_and_exact_at_ends(room, method):
 @pytest.mark.parametrize("method", ["astar-prm", "prm"])
 def test_costs_equal_scipy_dijkstra(room, method):
     grid_map, _ = room
-    # The batch shape of the test above: its compiled plan is reused.
-    keys = jax.random.split(jax.random.key(3), 10)
-    res = plan_batch(
-        grid_map,
-        [START] * 10,
-        [GOAL] * 10,
-        keys,
-        cfg(method=method),
-        radius=RADIUS,
-    )
+    res = plan_ten(grid_map, 3, method)
     relax_all = jax.jit(lambda nbr, w: search.relax(nbr, w, 0, 1).cost)
     for i in range(10):
         rm = jax.tree.map(lambda x, i=i: x[i], res.roadmap)
@@ -345,20 +342,7 @@ def test_smoothing_in_the_pipeline_is_certified(room, smoother):
 
 def test_lazy_prm_drops_colliding_edges(room):
     grid_map, _ = room
-    # The batch shape of the first test: its compiled plans are reused.
-    keys = jax.random.split(jax.random.key(3), 10)
-
-    def run(method):
-        return plan_batch(
-            grid_map,
-            [START] * 10,
-            [GOAL] * 10,
-            keys,
-            cfg(method=method),
-            radius=RADIUS,
-        )
-
-    res = run("lazy-prm")
+    res = plan_ten(grid_map, 3, "lazy-prm")
     ok = np.asarray(res.success)
     assert ok.sum() >= 7
     # Every edge left in the returned roadmaps was certified (one check).
@@ -379,7 +363,7 @@ def test_lazy_prm_drops_colliding_edges(room):
     # Same samples and candidates as PRM: once every edge of its path is
     # certified, its cost is PRM's optimum (PRM's roadmap holds all free
     # candidate edges; the lazy one keeps every edge not found blocked).
-    prm = run("prm")
+    prm = plan_ten(grid_map, 3, "prm")
     assert np.array_equal(ok, np.asarray(prm.success))
     np.testing.assert_allclose(
         np.asarray(res.cost)[ok], np.asarray(prm.cost)[ok], rtol=1e-5
