@@ -110,16 +110,65 @@ def dynamic_k(h: jax.Array, h_max, k_nb, rule: str) -> jax.Array:
     return jnp.minimum(jnp.maximum(k, floor), k_nb)
 
 
-def _top_k(x: jax.Array, k: int):
-    """`jax.lax.top_k`, kept as XLA's TopK call whatever slices follow.
+# Rows per tile of `smallest_k`: each tile is reduced along its own major
+# axis, which XLA on CPU vectorises well while the tile stays in cache.
+_SELECT_TILE = 1024
+# Widest rows `smallest_k` selects from by rounds of minima; XLA's TopK is
+# faster above (measured on CPU for k of 11 to 41).
+_SELECT_MAX_ROUNDS_WIDTH = 256
 
-    Without the barrier, later slices of the result can stop XLA from
-    recognising the top-k pattern, and it falls back to a full sort of
-    every row (several times slower on CPU).
+
+def smallest_k(x: jax.Array, k: int):
+    """The k smallest entries of each row of x, ascending, ties to the
+    lower index: `-jax.lax.top_k(-x, k)[0]` and `jax.lax.top_k(-x, k)[1]`.
+
+    For rows of up to `_SELECT_MAX_ROUNDS_WIDTH` entries, by k rounds of a
+    minimum over the row on the entries' float32 bits (for x >= 0 they
+    order as the values do, inf last); a taken entry is set above every
+    float. XLA's TopK on CPU is 1.5-7x slower at those widths (tens of
+    candidates) and is used for wider rows. Neither does arithmetic, so the
+    result has the same bits in every batch shape.
+
+    Args:
+      x: [..., M] float32, >= 0 or inf (no NaN).
+      k: static, 1 <= k <= M.
+
+    Returns:
+      (values [..., k] float32, indices [..., k] int32).
     """
-    values, indices = jax.lax.top_k(x, k)
-    barrier = jax.lax.optimization_barrier
-    return barrier(values), barrier(indices)
+    m = x.shape[-1]
+    if not 1 <= k <= m:
+        raise ValueError(f"k={k} must be in [1, {m}]")
+    if m > _SELECT_MAX_ROUNDS_WIDTH:
+        neg, idx = jax.lax.top_k(-x, k)
+        # Later slices can stop XLA from recognising TopK, and its fallback
+        # sorts every row in full.
+        barrier = jax.lax.optimization_barrier
+        return barrier(-neg), barrier(idx.astype(jnp.int32))
+    shape = x.shape[:-1] + (k,)
+    rows = x.reshape(-1, m)
+    r = rows.shape[0]
+    tile = max(1, min(r, _SELECT_TILE))
+    n_tiles = -(-r // tile)
+    rows = jnp.pad(rows, ((0, n_tiles * tile - r), (0, 0)))
+    bits = jax.lax.bitcast_convert_type(rows.astype(jnp.float32), jnp.int32)
+    keys = bits.reshape(n_tiles, tile, m).transpose(0, 2, 1)  # [tiles, M, T]
+    iota = jnp.arange(m, dtype=jnp.int32)[None, :, None]
+    taken = jnp.int32(2**31 - 1)
+    lows, firsts = [], []
+    for _ in range(k):
+        low = jnp.min(keys, axis=1, keepdims=True)
+        first = jnp.min(jnp.where(keys == low, iota, m), axis=1, keepdims=True)
+        lows.append(low)
+        firsts.append(first)
+        keys = jnp.where(iota == first, taken, keys)
+
+    def gather(parts):
+        out = jnp.concatenate(parts, axis=1).transpose(0, 2, 1)
+        return out.reshape(n_tiles * tile, k)[:r].reshape(shape)
+
+    values = jax.lax.bitcast_convert_type(gather(lows), jnp.float32)
+    return values, gather(firsts)
 
 
 def _squared_norm(d: jax.Array) -> jax.Array:
@@ -158,11 +207,11 @@ def _dense_rows(xy, valid, rows, n_candidates):
         & (jnp.arange(n)[None, :] != rows[:, None])
     )
     d2 = jnp.where(usable, d2, jnp.inf)
-    neg, idx = _top_k(-d2, n_candidates)
-    present = jnp.isfinite(neg)
+    near, idx = smallest_k(d2, n_candidates)
+    present = jnp.isfinite(near)
     return (
         jnp.where(present, idx, n).astype(jnp.int32),
-        jnp.where(present, jnp.sqrt(-neg), jnp.inf),
+        jnp.where(present, jnp.sqrt(near), jnp.inf),
     )
 
 
@@ -279,16 +328,16 @@ def _blocked_candidates(xy, valid, c, m):
     d2 = _squared_norm(xy[:, None, :] - xy_pad[cand])
     usable = member & (cand != jnp.arange(n)[:, None]) & valid[:, None]
     d2 = jnp.where(usable, d2, jnp.inf)
-    neg, pick = _top_k(-d2, c + 1)
+    near, pick = smallest_k(d2, c + 1)
     idx = jnp.take_along_axis(cand, pick, 1)
-    present = jnp.isfinite(neg)
-    tie = jnp.any((neg[:, 1:] == neg[:, :-1]) & present[:, 1:], axis=1)
+    present = jnp.isfinite(near)
+    tie = jnp.any((near[:, 1:] == near[:, :-1]) & present[:, 1:], axis=1)
     reach = half.astype(jnp.float32) * cell_side * (1.0 - 1e-4)
-    covered = jnp.sqrt(-neg[:, c - 1]) < reach
+    covered = jnp.sqrt(near[:, c - 1]) < reach
     n_valid = jnp.sum(valid, dtype=jnp.int32)
     exact = (j > 0) & ~tie & (covered | (total == n_valid))
     out_idx = jnp.where(present[:, :c], idx[:, :c], n).astype(jnp.int32)
-    out_dist = jnp.where(present[:, :c], jnp.sqrt(-neg[:, :c]), jnp.inf)
+    out_dist = jnp.where(present[:, :c], jnp.sqrt(near[:, :c]), jnp.inf)
 
     # The rest by the full search, only as many chunks as needed.
     redo = valid & ~exact
@@ -337,10 +386,10 @@ def _grid_level(xy, valid, n_candidates, cell, table, capacity):
     diff = xy_pad[cand] - xy[:, None, :]
     d2 = jnp.where(self_or_absent, jnp.inf, jnp.sum(diff * diff, axis=-1))
     d2 = jnp.where(valid[:, None], d2, jnp.inf)
-    neg, pick = _top_k(-d2, n_candidates)
+    near, pick = smallest_k(d2, n_candidates)
     idx = jnp.take_along_axis(cand, pick, axis=1)
-    present = jnp.isfinite(neg)
-    dist = jnp.where(present, jnp.sqrt(-neg), jnp.inf)
+    present = jnp.isfinite(near)
+    dist = jnp.where(present, jnp.sqrt(near), jnp.inf)
     full = jnp.any(counts[around_bucket] > capacity, axis=1)
     exact = ~full & (dist[:, -1] <= cell)
     return jnp.where(present, idx, n).astype(jnp.int32), dist, exact
@@ -413,9 +462,9 @@ def select_neighbors(
     h_pad = jnp.concatenate([h, jnp.zeros((1,), h.dtype)])
     score = cand_dist + score_weight * jnp.abs(h_pad[cand] - h[:, None])
     score = jnp.where(jnp.isfinite(cand_dist), score, jnp.inf)
-    neg, pick = _top_k(-score, k_max)
+    best, pick = smallest_k(score, k_max)
     nbr = jnp.take_along_axis(cand, pick, axis=1)
-    keep = jnp.isfinite(neg) & (jnp.arange(k_max)[None, :] < k_node[:, None])
+    keep = jnp.isfinite(best) & (jnp.arange(k_max)[None, :] < k_node[:, None])
     return jnp.where(keep, nbr, n).astype(jnp.int32), pick.astype(jnp.int32)
 
 

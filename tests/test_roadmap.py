@@ -15,6 +15,32 @@ def brute_knn(xy, valid, c):
     return np.sort(d, axis=1)[:, :c], np.argsort(d, axis=1)[:, :c]
 
 
+@pytest.mark.parametrize(
+    ("shape", "k"), [((3, 40, 72), 21), ((7, 20), 20), ((2, 300), 12)]
+)
+def test_smallest_k_equals_a_stable_argsort(shape, k):
+    # Rounded values give ties and inf entries sort last: both must come out
+    # in index order, as a stable sort gives them. Width 300 takes TopK.
+    rng = np.random.default_rng(shape[-1])
+    x = np.round(rng.uniform(0, 30, size=shape)).astype(np.float32)
+    x[rng.random(shape) < 0.4] = np.inf
+    values, indices = jax.jit(roadmap.smallest_k, static_argnums=1)(
+        jnp.asarray(x), k
+    )
+    order = np.argsort(x, axis=-1, kind="stable")[..., :k]
+    assert np.array_equal(np.asarray(indices), order)
+    assert np.array_equal(
+        np.asarray(values), np.take_along_axis(x, order, axis=-1)
+    )
+    batched = jax.vmap(lambda row: roadmap.smallest_k(row, k))(jnp.asarray(x))
+    assert np.array_equal(np.asarray(batched[1]), order)
+
+
+def test_smallest_k_rejects_k_out_of_range():
+    with pytest.raises(ValueError, match="k=5"):
+        roadmap.smallest_k(jnp.zeros((2, 4)), 5)
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_dense_candidates_equal_argsort(seed):
     rng = np.random.default_rng(seed)
