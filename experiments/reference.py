@@ -5,7 +5,10 @@ Manhattan heuristic), classical PRM and lazy PRM on maps/warehouse.yaml,
 and writes
 experiments/results/reference.md and reference.csv: success rate, trimmed
 mean (max and min removed, the paper's protocol) and std of the raw roadmap
-length and the shortcut length, smoothness and explored nodes.
+length and the shortcut length, smoothness and explored nodes. A second
+table runs the default planner at N = 1000, 3000 and 10000 and gives each
+final path's Hausdorff distance to the optimal path (experiments/geodesic.py):
+how far the roadmap's route lies from the optimum's.
 
     python experiments/reference.py [--seeds 12] [--out experiments/results]
 """
@@ -21,13 +24,23 @@ from pathlib import Path
 
 import jax
 import numpy as np
+import optax
+from scipy.spatial.distance import directed_hausdorff
 
-from jaxprm import PlannerConfig, load_map, plan_batch, reference_problem
+from jaxprm import (
+    PlannerConfig,
+    SmoothingWeights,
+    load_map,
+    plan_batch,
+    reference_problem,
+)
 from jaxprm.report import trimmed_stats
 
 ROOT = Path(__file__).resolve().parent.parent
 # Tangent visibility graph optimum at radius 0.5 m (experiments/geodesic.py).
 GEODESIC = 954.24
+# Roadmap sizes of the second table, with their path capacities.
+SIZES = [(1000, 128), (3000, 128), (10000, 512)]
 VARIANTS = [
     ("astar-prm (default: euclidean, k_rule=half, select=free)", {}),
     ("astar-prm, manhattan heuristic", {"heuristic": "manhattan"}),
@@ -43,12 +56,93 @@ VARIANTS = [
     ("prm", {"method": "prm"}),
     ("lazy-prm", {"method": "lazy-prm"}),
     ("astar-prm, no smoothing (shortcut only)", {"smoothing": "none"}),
+    ("astar-prm, 1000 smoothing steps", {"smoothing_steps": 1000}),
+    ("astar-prm, adam steps of 0.3 m", {"optimizer": optax.adam(0.3)}),
+    (
+        "astar-prm, low safety weight (w = 1, 2, 1)",
+        {"smoothing_weights": SmoothingWeights(1.0, 2.0, 1.0)},
+    ),
 ]
 
 
 def fmt(values):
     mean, std = trimmed_stats(np.asarray(values, float))
     return f"{mean:.1f} ± {std:.1f}"
+
+
+def densify(points, step=0.5):
+    """[n, 2] polyline -> points at most `step` metres apart on it."""
+    points = np.asarray(points, float)
+    parts = [points[:1]]
+    for a, b in zip(points[:-1], points[1:], strict=True):
+        n = max(1, int(np.ceil(np.linalg.norm(b - a) / step)))
+        parts.append(a + (b - a) * (np.arange(1, n + 1) / n)[:, None])
+    return np.concatenate(parts)
+
+
+def hausdorff(path, optimal):
+    """Symmetric Hausdorff distance (m) between two polylines."""
+    a, b = densify(path), densify(optimal)
+    return max(directed_hausdorff(a, b)[0], directed_hausdorff(b, a)[0])
+
+
+def optimal_path(grid_map, start, goal):
+    """The optimum's polyline (cached by experiments/geodesic.py)."""
+    import sys
+
+    sys.path.insert(0, str(ROOT / "experiments"))
+    from geodesic import cached_geodesic
+
+    info = cached_geodesic(
+        np.asarray(grid_map.occupancy),
+        float(grid_map.resolution),
+        tuple(float(x) for x in np.asarray(grid_map.origin)),
+        start,
+        goal,
+        0.5,
+        ROOT / "experiments/results/geodesic_warehouse.json",
+        extra_key="warehouse",
+    )
+    return np.asarray(info["path"]), info["length"]
+
+
+def size_rows(grid_map, start, goal, keys):
+    """The default planner at each of SIZES: length against the optimum."""
+    optimal, length = optimal_path(grid_map, start, goal)
+    b = keys.shape[0]
+    rows = []
+    for n_nodes, capacity in SIZES:
+        config = PlannerConfig(n_nodes=n_nodes, path_capacity=capacity)
+        res = plan_batch(
+            grid_map, [start] * b, [goal] * b, keys, config, radius=0.5
+        )
+        ok = np.asarray(res.success)
+        found = np.flatnonzero(ok)
+        gaps = [hausdorff(res.waypoints(i), optimal) for i in found]
+        final = np.asarray(res.length)[ok]
+        rows.append(
+            {
+                "n_nodes": n_nodes,
+                "success": f"{ok.sum()}/{b}",
+                "shortcut_length": fmt(np.asarray(res.shortcut_length)[ok]),
+                "final_length": fmt(final),
+                "final_over_optimum": f"{np.mean(final) / length:.3f}",
+                "best_over_optimum": f"{np.min(final) / length:.3f}",
+                "hausdorff_median": f"{np.median(gaps):.1f}",
+                "hausdorff_min": f"{np.min(gaps):.1f}",
+            }
+        )
+        print(rows[-1], flush=True)
+    return rows
+
+
+def markdown_table(rows, header):
+    """Rows of dicts -> a markdown table under the given header line."""
+    rule = "|" + "---|" * len(rows[0]) + "\n"
+    body = "".join(
+        "| " + " | ".join(str(v) for v in r.values()) + " |\n" for r in rows
+    )
+    return header + "\n" + rule + body
 
 
 def main():
@@ -65,17 +159,26 @@ def main():
     )
     rows = []
     for name, options in VARIANTS:
+        options = dict(options)
+        weights = options.pop("smoothing_weights", None)
         config = PlannerConfig(n_nodes=1000, k_max=10, **options)
+
+        def run_all(config=config, weights=weights):
+            return plan_batch(
+                grid_map,
+                [start] * b,
+                [goal] * b,
+                keys,
+                config,
+                radius=0.5,
+                smoothing_weights=weights,
+            )
+
         t0 = time.perf_counter()
-        res = plan_batch(
-            grid_map, [start] * b, [goal] * b, keys, config, radius=0.5
-        )
-        jax.block_until_ready(res)
+        res = jax.block_until_ready(run_all())
         first = time.perf_counter() - t0
         t0 = time.perf_counter()
-        res = plan_batch(
-            grid_map, [start] * b, [goal] * b, keys, config, radius=0.5
-        )
+        res = run_all()
         jax.block_until_ready(res)
         run = time.perf_counter() - t0
         ok = np.asarray(res.success)
@@ -106,15 +209,18 @@ def main():
         writer.writeheader()
         writer.writerows(rows)
     os.replace(out / "reference.csv.tmp", out / "reference.csv")
-    header = (
+    table = markdown_table(
+        rows,
         "| variant | success | raw length (m) | shortcut length (m) | "
         "final length (m) | final / geodesic | smoothed | clearance >= 0.5 "
         "and curvature < 0.3 | smoothness (deg/m) | explored nodes | sweeps "
-        "| ms/plan | first call (s) |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "| ms/plan | first call (s) |",
     )
-    body = "".join(
-        "| " + " | ".join(str(v) for v in r.values()) + " |\n" for r in rows
+    sizes = markdown_table(
+        size_rows(grid_map, start, goal, keys),
+        "| N | success | shortcut length (m) | final length (m) | "
+        "final / optimum | best / optimum | Hausdorff to the optimal path, "
+        "median (m) | Hausdorff, least (m) |",
     )
     machine = (
         f"{os.cpu_count()} CPU cores ({platform.machine()}), "
@@ -126,7 +232,13 @@ def main():
         f"{machine}. Lengths, smoothness, explored nodes and sweeps are the "
         "mean with the maximum and minimum removed ± std (successful plans "
         "for lengths and smoothness). Times are one batched call of all "
-        "seeds, after compilation.\n\n" + header + body
+        "seeds, after compilation.\n\n" + table + "\n## Final length "
+        "against the roadmap size\n\nThe default planner (gradient "
+        "smoothing) at three roadmap sizes, the same keys. The Hausdorff "
+        "distance between a final path and the optimal path (both sampled "
+        "every 0.5 m) says how far its route lies from the optimum's: tens "
+        "of metres means other aisles, which smoothing cannot change.\n\n"
+        + sizes
     )
     (out / "reference.md").write_text(text)
     print(text)
