@@ -1164,25 +1164,27 @@ def prepare_batch(
     ):
         arr = _param_array(f"smoothing_weights.{name}", value, batch, float)
         _check_range(f"smoothing_weights.{name}", arr, lo=0.0)
-        weights.append(jnp.asarray(arr, jnp.float32))
+        weights.append(np.asarray(arr, np.float32))
     resources.check_batch_memory(config, batch, grid_map)
+    # numpy arrays, not jax ones: an eager conversion per parameter would
+    # cost more host time than the jitted call's own transfer.
     params = PlanParams(
-        k=jnp.asarray(k_arr, jnp.int32),
-        radius=jnp.asarray(radius, jnp.float32),
-        eta=jnp.asarray(eta, jnp.float32),
-        mu=jnp.asarray(mu, jnp.float32),
-        corridor_fraction=jnp.asarray(frac, jnp.float32),
-        corridor_width=jnp.asarray(width, jnp.float32),
-        score_weight=jnp.asarray(sw, jnp.float32),
-        cell_size=jnp.asarray(cell, jnp.float32),
+        k=np.asarray(k_arr, np.int32),
+        radius=np.asarray(radius, np.float32),
+        eta=np.asarray(eta, np.float32),
+        mu=np.asarray(mu, np.float32),
+        corridor_fraction=np.asarray(frac, np.float32),
+        corridor_width=np.asarray(width, np.float32),
+        score_weight=np.asarray(sw, np.float32),
+        cell_size=np.asarray(cell, np.float32),
         weights=smoothing.SmoothingWeights(*weights),
     )
     return (
         keys,
         grid_map,
         map_axis,
-        jnp.asarray(starts, jnp.float32),
-        jnp.asarray(goals, jnp.float32),
+        np.asarray(starts, np.float32),
+        np.asarray(goals, np.float32),
         params,
         views,
     )
