@@ -125,9 +125,9 @@ def smallest_k(x: jax.Array, k: int):
     For rows of up to `_SELECT_MAX_ROUNDS_WIDTH` entries, by k rounds of a
     minimum over the row on the entries' float32 bits (for x >= 0 they
     order as the values do, inf last); a taken entry is set above every
-    float. XLA's TopK on CPU is 1.5-7x slower at those widths (tens of
-    candidates) and is used for wider rows. Neither does arithmetic, so the
-    result has the same bits in every batch shape.
+    float. XLA's TopK on CPU is 1.2-6x slower at those widths
+    (`experiments/bench_select.py`) and is used for wider rows. Neither
+    does arithmetic, so the result has the same bits in every batch shape.
 
     Args:
       x: [..., M] float32, >= 0 or inf (no NaN).

@@ -1,0 +1,64 @@
+"""XLA's TopK against `roadmap.smallest_k` at the planner's row widths.
+
+Times `jax.lax.top_k(-x, k)` and `roadmap.smallest_k(x, k)` (rounds of a
+row minimum up to 256 entries, TopK above) on [rows, width] float32 arrays,
+jitted, minimum of 10 calls after compilation, and checks that both give the
+same indices. The planner's cases: the blocked k-NN (72 candidates, k = 21),
+the Eq. 1 selection (20 candidates, k = 10), the grid hash (288 candidates,
+k = 20) and a dense fallback chunk (1000 candidates, k = 20).
+
+    python experiments/bench_select.py [--rows 64000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxprm import roadmap
+
+CASES = [(72, 21), (20, 10), (128, 21), (256, 21), (288, 20), (1000, 20)]
+
+
+def best_ms(fn, x, calls=10):
+    """Minimum wall time (ms) of a jitted fn(x) over `calls` calls."""
+    compiled = jax.jit(fn).lower(x).compile()
+    out = jax.block_until_ready(compiled(x))
+    times = []
+    for _ in range(calls):
+        t0 = time.perf_counter()
+        jax.block_until_ready(compiled(x))
+        times.append(time.perf_counter() - t0)
+    return min(times) * 1e3, out
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--rows", type=int, default=64000)
+    args = parser.parse_args()
+    print(
+        f"{platform.processor() or platform.machine()}, "
+        f"{jax.devices()[0].platform}, jax {jax.__version__}, "
+        f"{args.rows} rows"
+    )
+    print("| width | k | TopK (ms) | smallest_k (ms) | TopK / smallest_k |")
+    print("|---|---|---|---|---|")
+    rng = np.random.default_rng(0)
+    for width, k in CASES:
+        x = jnp.asarray(rng.uniform(0, 100, (args.rows, width)), jnp.float32)
+        top_ms, (_, top_idx) = best_ms(lambda x, k=k: jax.lax.top_k(-x, k), x)
+        ours_ms, (_, idx) = best_ms(lambda x, k=k: roadmap.smallest_k(x, k), x)
+        assert np.array_equal(np.asarray(top_idx), np.asarray(idx))
+        print(
+            f"| {width} | {k} | {top_ms:.1f} | {ours_ms:.1f} | "
+            f"{top_ms / ours_ms:.2f} |"
+        )
+
+
+if __name__ == "__main__":
+    main()
