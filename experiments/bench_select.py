@@ -14,27 +14,16 @@ from __future__ import annotations
 
 import argparse
 import platform
-import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from bench_smoothing import timed_calls  # experiments/ is on the path
 
 from jaxprm import roadmap
 
+CALLS = 10
 CASES = [(72, 21), (20, 10), (128, 21), (256, 21), (288, 20), (1000, 20)]
-
-
-def best_ms(fn, x, calls=10):
-    """Minimum wall time (ms) of a jitted fn(x) over `calls` calls."""
-    compiled = jax.jit(fn).lower(x).compile()
-    out = jax.block_until_ready(compiled(x))
-    times = []
-    for _ in range(calls):
-        t0 = time.perf_counter()
-        jax.block_until_ready(compiled(x))
-        times.append(time.perf_counter() - t0)
-    return min(times) * 1e3, out
 
 
 def main():
@@ -51,8 +40,13 @@ def main():
     rng = np.random.default_rng(0)
     for width, k in CASES:
         x = jnp.asarray(rng.uniform(0, 100, (args.rows, width)), jnp.float32)
-        top_ms, (_, top_idx) = best_ms(lambda x, k=k: jax.lax.top_k(-x, k), x)
-        ours_ms, (_, idx) = best_ms(lambda x, k=k: roadmap.smallest_k(x, k), x)
+        _, top_s, (_, top_idx) = timed_calls(
+            lambda x, k=k: jax.lax.top_k(-x, k), (x,), CALLS
+        )
+        _, ours_s, (_, idx) = timed_calls(
+            lambda x, k=k: roadmap.smallest_k(x, k), (x,), CALLS
+        )
+        top_ms, ours_ms = min(top_s) * 1e3, min(ours_s) * 1e3
         assert np.array_equal(np.asarray(top_idx), np.asarray(idx))
         print(
             f"| {width} | {k} | {top_ms:.1f} | {ours_ms:.1f} | "

@@ -174,7 +174,7 @@ def _shortcut(grid_map, path, radius, check, pad: int = 64):
     return path[np.array(out)]
 
 
-def _timed(fn, inputs, runs: int):
+def timed_calls(fn, inputs, runs: int):
     """(compile seconds, run seconds per call, last result) of jit(fn)."""
     t0 = time.perf_counter()
     compiled = jax.jit(fn).lower(*inputs).compile()
@@ -216,12 +216,12 @@ def main() -> None:
 
     radius = jnp.float32(args.smooth_radius)
     inputs = (waypoints, grid_map, radius)
-    compile_s, times, result = _timed(
+    compile_s, times, result = timed_calls(
         jax.vmap(one, (0, None, None)), inputs, args.runs
     )
     # As plan_batch runs it: one path after another under the vmap, so
     # each path's bits do not depend on the batch.
-    compile_seq_s, times_seq, seq = _timed(
+    compile_seq_s, times_seq, seq = timed_calls(
         jax.vmap(one_problem_at_a_time(one), (0, None, None)), inputs, args.runs
     )
     load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
