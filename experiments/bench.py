@@ -647,28 +647,28 @@ def worker_profile(spec: dict) -> dict:
         return h, cand, dist, roadmap.dynamic_k(h, h[0], p.k, rule)
 
     def st_certify(gm, xy, cand, p):
-        weight, _ = roadmap.certify_edges(
+        free, length, _ = roadmap.certify_table(
             gm,
             xy,
             cand,
             p.radius,
-            p.mu,
             buffer_size=planner._buffer_size(config, n * c),
             trace_steps=config.trace_steps,
             dense_samples=config.dense_samples,
             window=config.window,
         )
-        return weight
+        return free, length
 
-    def st_select(cand, dist, cand_weight, h, k_node, p):
-        free = jnp.where(jnp.isfinite(cand_weight), dist, jnp.inf)
+    def st_select(gm, xy, cand, dist, cand_free, cand_length, h, k_node, p):
+        free = jnp.where(cand_free, dist, jnp.inf)
         sw = p.score_weight if astar else jnp.float32(0.0)
         nbr, pick = roadmap.select_neighbors(
             cand, free, h, k_node, config.k_max, sw
         )
-        weight = jnp.take_along_axis(cand_weight, pick, axis=1)
+        length = jnp.take_along_axis(cand_length, pick, axis=1)
+        weight = roadmap.edge_weights(gm, xy, nbr, length, p.mu)
         weight = jnp.where(nbr < n, weight, jnp.inf)
-        return jnp.where(jnp.isfinite(weight), nbr, n), weight
+        return nbr, weight
 
     def st_relax(nbr, weight, h, p):
         hs = h if astar else jnp.zeros_like(h)
@@ -689,7 +689,7 @@ def worker_profile(spec: dict) -> dict:
         ("sampling + node check", st_sample, (0, m, 0, 0, 0)),
         ("neighbour candidates + dynamic k", st_neighbours, (0, 0, 0, 0)),
         ("edge certification", st_certify, (m, 0, 0, 0)),
-        ("Eq. 1 selection", st_select, (0, 0, 0, 0, 0, 0)),
+        ("Eq. 1 selection + weights", st_select, (m,) + (0,) * 8),
         ("Bellman relaxation", st_relax, (0, 0, 0, 0)),
         ("path + shortcut", st_path, (m, 0, 0, 0, 0)),
     ]
@@ -701,9 +701,11 @@ def worker_profile(spec: dict) -> dict:
         out[0] = (xy, valid)
         h, cand, dist, k_node = fns[stages[1][0]](xy, valid, g, params)
         out[1] = (h, cand, dist, k_node)
-        cw = fns[stages[2][0]](gm, xy, cand, params)
-        out[2] = cw
-        nbr, weight = fns[stages[3][0]](cand, dist, cw, h, k_node, params)
+        free, length = fns[stages[2][0]](gm, xy, cand, params)
+        out[2] = (free, length)
+        nbr, weight = fns[stages[3][0]](
+            gm, xy, cand, dist, free, length, h, k_node, params
+        )
         out[3] = (nbr, weight)
         cost, parent, sweeps = fns[stages[4][0]](nbr, weight, h, params)
         out[4] = (cost, parent, sweeps)
@@ -724,14 +726,14 @@ def worker_profile(spec: dict) -> dict:
     compile_s = time.perf_counter() - t0
     xy, valid = out[0]
     h, cand, dist, k_node = out[1]
-    cw = out[2]
+    free, length = out[2]
     nbr, weight = out[3]
     cost, parent, sweeps = out[4]
     args = [
         (keys, gm, s, g, params),
         (xy, valid, g, params),
         (gm, xy, cand, params),
-        (cand, dist, cw, h, k_node, params),
+        (gm, xy, cand, dist, free, length, h, k_node, params),
         (nbr, weight, h, params),
         (gm, parent, xy, cost, params),
     ]

@@ -115,30 +115,28 @@ def main():
     def knn(grid_map, field, xy, valid):
         return roadmap.dense_candidates(xy, valid, c)
 
-    def edges(grid_map, field, xy, cand, r, m):
-        extra = {} if field is None else {"field": field}
-        w, check = roadmap.certify_edges(
+    def edges(grid_map, field, xy, cand, r):
+        free, length, check = roadmap.certify_table(
             grid_map,
             xy,
             cand,
             r,
-            m,
             buffer_size=max(1, math.ceil(config.edge_buffer * n * c)),
+            field=field,
             **certify,
-            **extra,
         )
-        return w, check.buffered, check.overflow
+        return free, length, check.buffered, check.overflow
 
-    def select(grid_map, field, xy, cand, cand_dist, cand_weight, g, kk):
+    def select(grid_map, field, xy, cand, cand_dist, free, length, g, kk, m):
         h = roadmap.heuristic(xy, g, config.heuristic)
         k_node = roadmap.dynamic_k(h, h[0], kk, config.k_rule)
-        free_dist = jnp.where(jnp.isfinite(cand_weight), cand_dist, jnp.inf)
+        free_dist = jnp.where(free, cand_dist, jnp.inf)
         nbr, pick = roadmap.select_neighbors(
             cand, free_dist, h, k_node, config.k_max, 0.5
         )
-        weight = jnp.take_along_axis(cand_weight, pick, axis=1)
+        length = jnp.take_along_axis(length, pick, axis=1)
+        weight = roadmap.edge_weights(grid_map, xy, nbr, length, m)
         weight = jnp.where(nbr < n, weight, jnp.inf)
-        nbr = jnp.where(jnp.isfinite(weight), nbr, n)
         return nbr, weight, h
 
     def relax(grid_map, field, nbr, weight, h):
@@ -177,12 +175,12 @@ def main():
         "sample nodes", vm(sample)(keys, starts, goals, radius, frac, width)
     )
     cand, cand_dist = stage("dense knn + top_k", vm(knn)(xy, valid))
-    cand_weight, buffered, overflow = stage(
-        "edge certification", vm(edges)(xy, cand, radius, mu)
+    free, length, buffered, overflow = stage(
+        "edge certification", vm(edges)(xy, cand, radius)
     )
     nbr, weight, h = stage(
-        "select neighbours",
-        vm(select)(xy, cand, cand_dist, cand_weight, goals, k),
+        "select + weigh",
+        vm(select)(xy, cand, cand_dist, free, length, goals, k, mu),
     )
     cost, parent, sweeps = stage("relaxation", vm(relax)(nbr, weight, h))
     stage("path + shortcut", vm(path)(xy, parent, cost, radius))

@@ -673,21 +673,22 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
         weight = _lazy_weights(xy, nbr, grid_map.resolution)
         edge_check = None
     elif config.select == "free":
-        # Certify every candidate, then score only the free ones.
-        cand_weight, edge_check = roadmap.certify_edges(
+        # Certify every candidate, then score only the free ones; weigh
+        # only the picked ones.
+        cand_free, cand_length, edge_check = roadmap.certify_table(
             grid_map,
             xy,
             cand,
             params.radius,
-            params.mu,
             buffer_size=_buffer_size(config, n * c),
             **certify,
         )
-        free_dist = jnp.where(jnp.isfinite(cand_weight), cand_dist, jnp.inf)
+        free_dist = jnp.where(cand_free, cand_dist, jnp.inf)
         nbr, pick = roadmap.select_neighbors(
             cand, free_dist, h, k_node, config.k_max, score_weight
         )
-        weight = jnp.take_along_axis(cand_weight, pick, axis=1)
+        length = jnp.take_along_axis(cand_length, pick, axis=1)
+        weight = roadmap.edge_weights(grid_map, xy, nbr, length, params.mu)
         weight = jnp.where(nbr < n, weight, jnp.inf)
     else:
         nbr, _ = roadmap.select_neighbors(

@@ -489,6 +489,82 @@ def _mean3(x, y, z):
     return (x + y + z) / 3.0
 
 
+def certify_table(
+    grid_map: GridMap,
+    xy: jax.Array,
+    nbr: jax.Array,
+    radius,
+    *,
+    trace_steps: int,
+    dense_samples: int,
+    buffer_size: int,
+    window: int,
+    field: CollisionField | None = None,
+):
+    """Certifies every neighbour-table edge (`collision.certify_segments`).
+
+    Args:
+      xy: [N, 2] node positions, metres.
+      nbr: [N, K] int32 neighbour table, sentinel N.
+      field: optional `collision.collision_field(grid_map, window)`; built
+        here when not given (once per call: pass it to reuse it).
+
+    Returns:
+      (free [N, K] bool, length [N, K] float32 metres, SegmentCheck of the
+      flattened slots). Absent slots and coincident nodes are not free.
+    """
+    n, k = nbr.shape
+    xy_pad = jnp.concatenate([xy, jnp.zeros((1, 2), xy.dtype)])
+    a = jnp.broadcast_to(xy[:, None, :], (n, k, 2)).reshape(-1, 2)
+    b = xy_pad[nbr].reshape(-1, 2)
+    length = segment_length(a, b)
+    # Coincident nodes would give zero-weight edges and parent cycles.
+    present = (nbr < n).reshape(-1) & (length > 1e-3 * grid_map.resolution)
+    if field is None and window <= 2:
+        field = collision_field(grid_map, window)
+    check = certify_segments(
+        grid_map,
+        a,
+        b,
+        radius,
+        trace_steps=trace_steps,
+        dense_samples=dense_samples,
+        buffer_size=buffer_size,
+        window=window,
+        active=present,
+        field=field,
+    )
+    return check.free.reshape(n, k), length.reshape(n, k), check
+
+
+def edge_weights(grid_map: GridMap, xy, nbr, length, mu) -> jax.Array:
+    """Eq. 2's clearance-weighted lengths length * (1 + mu * phi) of a table.
+
+    phi is `clearance_potential`'s mean of the ends and the midpoint (at
+    the nodes once, at the midpoints per edge).
+
+    Args:
+      xy: [N, 2] node positions, metres.
+      nbr: [N, K] int32 neighbour table, sentinel N.
+      length: [N, K] edge lengths, metres.
+      mu: [] potential weight (traced).
+
+    Returns:
+      [N, K] float32 (absent slots get phi = 1; mask them yourself).
+    """
+    n, k = nbr.shape
+    xy_pad = jnp.concatenate([xy, jnp.zeros((1, 2), xy.dtype)])
+    phi_node = jnp.concatenate(
+        [_phi(grid_map, xy), jnp.ones((1,), jnp.float32)]
+    )
+    phi = _mean3(
+        jnp.broadcast_to(phi_node[:n, None], (n, k)),
+        _phi(grid_map, 0.5 * (xy[:, None, :] + xy_pad[nbr])),
+        phi_node[nbr],
+    )
+    return length * (1.0 + mu * phi)
+
+
 def certify_edges(
     grid_map: GridMap,
     xy: jax.Array,
@@ -504,48 +580,25 @@ def certify_edges(
 ):
     """Certifies every neighbour-table edge and weighs the free ones.
 
-    Args:
-      field: optional `collision.collision_field(grid_map, window)`; built
-        here when not given (once per call: pass it to reuse it).
+    `certify_table`, then `edge_weights` of every slot.
 
     Returns:
       (weight [N, K] float32, inf where absent or not certified,
       SegmentCheck of the flattened slots).
     """
-    n, k = nbr.shape
-    present = nbr < n
-    xy_pad = jnp.concatenate([xy, jnp.zeros((1, 2), xy.dtype)])
-    a = jnp.broadcast_to(xy[:, None, :], (n, k, 2)).reshape(-1, 2)
-    b = xy_pad[nbr].reshape(-1, 2)
-    length = segment_length(a, b)
-    # Coincident nodes would give zero-weight edges and parent cycles.
-    present = present.reshape(-1) & (length > 1e-3 * grid_map.resolution)
-    if field is None and window <= 2:
-        field = collision_field(grid_map, window)
-    check = certify_segments(
+    free, length, check = certify_table(
         grid_map,
-        a,
-        b,
+        xy,
+        nbr,
         radius,
         trace_steps=trace_steps,
         dense_samples=dense_samples,
         buffer_size=buffer_size,
         window=window,
-        active=present,
         field=field,
     )
-    # phi at the nodes once, at the midpoints per edge.
-    phi_node = jnp.concatenate(
-        [_phi(grid_map, xy), jnp.ones((1,), jnp.float32)]
-    )
-    phi = _mean3(
-        jnp.broadcast_to(phi_node[:n, None], (n, k)).reshape(-1),
-        _phi(grid_map, 0.5 * (a + b)),
-        phi_node[nbr].reshape(-1),
-    )
-    weight = length * (1.0 + mu * phi)
-    weight = jnp.where(check.free, weight, jnp.inf)
-    return weight.reshape(n, k), check
+    weight = edge_weights(grid_map, xy, nbr, length, mu)
+    return jnp.where(free, weight, jnp.inf), check
 
 
 def count_undirected(nbr: jax.Array, weight: jax.Array) -> jax.Array:
