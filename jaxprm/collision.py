@@ -52,6 +52,10 @@ _CELL_EPS = 1e-3
 _MAX_MASK_WINDOW = 2
 # Segments per chunk of the exact stage (at most; fewer for small buffers).
 _EXACT_CHUNK = 512
+# The same for checks of one path's segments (shortcuts, a smoothed path):
+# few of them reach the exact stage, and a chunk costs dense_samples lookups
+# per segment whether its segments need them or not.
+PATH_EXACT_CHUNK = 16
 
 
 class SegmentCheck(NamedTuple):
@@ -285,6 +289,7 @@ def certify_segments(
     window: int = 1,
     active: jax.Array | None = None,
     field: CollisionField | None = None,
+    exact_chunk: int = _EXACT_CHUNK,
 ) -> SegmentCheck:
     """Certifies straight segments free for a disk robot.
 
@@ -301,6 +306,9 @@ def certify_segments(
         and take no buffer space.
       field: optional `collision_field(grid_map, window)`; the same result,
         faster when many segments are checked.
+      exact_chunk: static segments per chunk of the exact stage, which runs
+        as many chunks as segments need it (the same result for any value;
+        small chunks suit calls where few segments reach it).
 
     Returns:
       A `SegmentCheck`. `free` is never True for a segment whose swept disk
@@ -354,7 +362,7 @@ def certify_segments(
     need_exact = active & ~traced & ~refuted
     n_exact = jnp.sum(need_exact, dtype=jnp.int32)
     fractions = _fractions(dense_samples)
-    chunk = min(buffer_size, _EXACT_CHUNK)
+    chunk = max(1, min(buffer_size, exact_chunk))
     n_chunks = -(-buffer_size // chunk)
     # The buffer: the first buffer_size segments that need the exact stage
     # (padded with e to whole chunks).

@@ -46,7 +46,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .collision import certify_segments
+from .collision import PATH_EXACT_CHUNK, certify_segments
 from .maps import GridMap, bilinear_cell, safe_norm, signed_distance_field
 from .smoothing import (
     DEFAULT_SOFTNESS,
@@ -675,6 +675,7 @@ def check_timed(
             buffer_size=m - 1,
             window=window,
             active=act,
+            exact_chunk=PATH_EXACT_CHUNK,
         )
 
     checks = jax.vmap(per_frame)(timed.frames, a, b, active)

@@ -30,7 +30,7 @@ import numpy as np
 import optax
 
 from . import metrics, resources, roadmap, search, sharding, smoothing
-from .collision import certify_segments
+from .collision import PATH_EXACT_CHUNK, certify_segments
 from .maps import GridMap, stack_maps
 from .sampling import sample_nodes
 
@@ -402,6 +402,7 @@ def shortcut_path(
             window=config.window,
             active=later,
             field=field,
+            exact_chunk=PATH_EXACT_CHUNK,
         )
         ok = check.free & later
         best = jnp.max(jnp.where(ok, idx, current + 1))
@@ -500,6 +501,7 @@ def _smooth_stage(grid_map, points, count, raw_length, params, config):
         dense_samples=config.dense_samples,
         buffer_size=m - 1,
         window=config.window,
+        exact_chunk=PATH_EXACT_CHUNK,
     )
     m_count = jnp.int32(m)
     shorter = metrics.path_length(candidate, m_count) <= raw_length

@@ -67,6 +67,29 @@ def test_segments_never_accept_collisions(seed, radius):
         assert free.sum() >= 0.8 * truth.sum()
 
 
+@pytest.mark.parametrize("buffer_size", [300, 30])
+def test_exact_chunk_changes_no_result(buffer_size):
+    """Chunking of the exact stage is bookkeeping: the same bits for every
+    chunk size, with the buffer roomy (300) or overflowing (30)."""
+    occ, m = make_map(4)
+    rng = np.random.default_rng(4)
+    a = rng.uniform([0, -3], [22, 14], size=(300, 2)).astype(np.float32)
+    b = (a + rng.normal(size=a.shape) * 3).astype(np.float32)
+    run = jax.jit(
+        certify_segments,
+        static_argnames=("buffer_size", "exact_chunk"),
+    )
+    checks = [
+        run(m, a, b, 0.125, buffer_size=buffer_size, exact_chunk=chunk)
+        for chunk in (1, 7, 16, 512)
+    ]
+    assert int(checks[0].buffered) > 40  # several chunks of 16 and of 7
+    assert bool(checks[0].overflow) == (buffer_size == 30)
+    for check in checks[1:]:
+        for got, want in zip(check, checks[0], strict=True):
+            assert np.array_equal(np.asarray(got), np.asarray(want))
+
+
 def test_one_cell_corridor_passable_for_quarter_cell_radius():
     occ, m = make_map(0)
     y = ORIGIN[1] + (occ.shape[0] - 11 - 0.5) * RES
