@@ -315,12 +315,18 @@ def _blocked_candidates(xy, valid, c, m):
     ).astype(jnp.int32)
     total = ends[:, -1]
     slot = jnp.arange(m, dtype=jnp.int32)
-    which = jnp.sum(ends[:, None, :] <= slot[None, :, None], axis=-1)
-    which = jnp.minimum(which, 2 * j_max)
-    before = jnp.take_along_axis(ends, which, 1) - jnp.take_along_axis(
-        run, which, 1
+    # Slot q lies in run t = #{s: ends[s] <= q}, at position begin[t] + q -
+    # (ends[t] - run[t]) of the order: q + offset[t]. offset[t] is summed up
+    # from its steps over the runs ending at or before q, in the same pass
+    # as the count (no gathers of [N, M] indices).
+    offset = begin - (ends - run)
+    step = offset[:, 1:] - offset[:, :-1]
+    passed = ends[:, None, :-1] <= slot[None, :, None]
+    pos = (
+        slot[None, :]
+        + offset[:, :1]
+        + jnp.sum(jnp.where(passed, step[:, None, :], 0), axis=-1)
     )
-    pos = jnp.take_along_axis(begin, which, 1) + slot[None, :] - before
     member = slot[None, :] < total[:, None]
     cand = jnp.where(member, order[jnp.clip(pos, 0, n - 1)], n)
 
