@@ -144,13 +144,8 @@ class _Params(NamedTuple):
 
 
 def _edge_weights(grid_map, a, b, length, mu):
-    """Eq. 2's clearance-weighted length, as `roadmap.certify_edges` has it."""
-    phi = roadmap._mean3(
-        roadmap._phi(grid_map, a),
-        roadmap._phi(grid_map, 0.5 * (a + b)),
-        roadmap._phi(grid_map, b),
-    )
-    return length * (1.0 + mu * phi)
+    """Eq. 2's clearance-weighted length, as `roadmap.edge_weights` has it."""
+    return length * (1.0 + mu * roadmap.clearance_potential(grid_map, a, b))
 
 
 def _repair_points(key, grid_map, previous_map, xy, old_nbr, blocked, count):
