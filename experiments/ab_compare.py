@@ -1,4 +1,4 @@
-"""Interleaved A/B timing of plan_batch against an earlier commit.
+"""Interleaved A/B timing of plan_batch (or replan_batch) against a commit.
 
 On a shared machine two runs of a benchmark minutes apart differ by more
 than most changes gain. This script imports the working tree's `jaxprm`
@@ -6,10 +6,13 @@ and a copy of the package at another commit (extracted with `git archive`
 and imported as `jaxprm_base`; the package uses relative imports only) into
 one process, compiles both, then alternates their calls, so both see the
 same load. It checks that both give the same bits (plans of the same keys)
-and prints the median and minimum ms per plan of each.
+and prints the median and minimum ms per plan of each. With `--replan`
+it times `replan_batch` after the local change of `experiments/dynamic.py`
+(a 6 x 6 m pallet on the middle of the first path, previous map given)
+and compares the plans and the roadmaps' common fields.
 
     python experiments/ab_compare.py BASE_COMMIT [--batch 64]
-        [--calls 21] [--smoothing none] [--nodes 1000]
+        [--calls 21] [--smoothing none] [--nodes 1000] [--replan]
 """
 
 from __future__ import annotations
@@ -63,6 +66,50 @@ def planner_for(pkg, args):
     return run
 
 
+def replanner_for(pkg, args):
+    """A function of a call number: replan_batch of fresh keys with `pkg`."""
+    from dynamic import box_cells
+
+    map_path = ROOT / "maps/warehouse.yaml"
+    grid_map = pkg.load_map(map_path)
+    start, goal = pkg.reference_problem(map_path)
+    config = pkg.PlannerConfig(
+        n_nodes=args.nodes, smoothing=args.smoothing, keep_roadmap=True
+    )
+    replan_config = pkg.ReplanConfig(config, repair_nodes=32)
+    starts = np.tile(start, (args.batch, 1))
+    goals = np.tile(goal, (args.batch, 1))
+    keys = jax.random.split(jax.random.key(0), args.batch)
+    first = pkg.plan_batch(grid_map, starts, goals, keys, config, radius=0.5)
+    path = first.waypoints(0)
+    arc = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(arc)])
+    mid = [np.interp(arc[-1] / 2, arc, path[:, k]) for k in (0, 1)]
+    occ = np.asarray(grid_map.occupancy).copy()
+    box_cells(occ, (mid[0] - 3, mid[1] - 3, mid[0] + 3, mid[1] + 3))
+    new_map = pkg.GridMap.from_occupancy(occ, 1.0)
+
+    def run(i):
+        keys = jax.random.split(jax.random.key(1000 + i), args.batch)
+        out = pkg.replan_batch(
+            first.roadmap,
+            new_map,
+            starts,
+            goals,
+            keys,
+            replan_config,
+            previous_maps=grid_map,
+            radius=0.5,
+        )
+        rm = out.plan.roadmap
+        common = (rm.nodes, rm.node_valid, rm.nbr, rm.weight, rm.cost)
+        fields = [f for f in out.plan._fields if f != "roadmap"]
+        plan = [getattr(out.plan, f) for f in fields]
+        return plan, common, out.blocked_edges
+
+    return run
+
+
 def same_bits(a, b) -> bool:
     return all(
         np.array_equal(np.asarray(x), np.asarray(y))
@@ -77,11 +124,13 @@ def main() -> None:
     parser.add_argument("--calls", type=int, default=21)
     parser.add_argument("--smoothing", default="none")
     parser.add_argument("--nodes", type=int, default=1000)
+    parser.add_argument("--replan", action="store_true")
     args = parser.parse_args()
+    make = replanner_for if args.replan else planner_for
     with tempfile.TemporaryDirectory() as tmp:
         base = import_base(args.base, Path(tmp))
-        runs = {"working tree": planner_for(jaxprm, args)}
-        runs[f"base {args.base}"] = planner_for(base, args)
+        runs = {"working tree": make(jaxprm, args)}
+        runs[f"base {args.base}"] = make(base, args)
         first = {name: jax.block_until_ready(f(0)) for name, f in runs.items()}
         identical = same_bits(*first.values())
         times = {name: [] for name in runs}
@@ -90,8 +139,9 @@ def main() -> None:
                 t0 = time.perf_counter()
                 jax.block_until_ready(f(i))
                 times[name].append(time.perf_counter() - t0)
+    what = "replan_batch" if args.replan else "plan_batch"
     print(
-        f"plan_batch, batch {args.batch}, N = {args.nodes}, smoothing "
+        f"{what}, batch {args.batch}, N = {args.nodes}, smoothing "
         f"{args.smoothing!r}, {args.calls} alternating calls each; "
         f"same bits: {identical}"
     )

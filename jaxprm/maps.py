@@ -344,6 +344,40 @@ def sdf_at(grid_map: GridMap, xy) -> jax.Array:
     return top * (1 - fy) + bottom * fy - excess
 
 
+def map_fingerprint(grid_map: GridMap) -> jax.Array:
+    """A 64-bit fingerprint of a map's distance field, resolution and origin.
+
+    Two position-weighted sums of the float32 bits of the field, modulo
+    2^32: any single-cell change alters both, and maps that differ
+    anywhere share a fingerprint only by a chance of about 2^-64.
+    Replanning uses it to tell whether a `previous_map` is the one a
+    roadmap was certified on.
+
+    Returns:
+      [2] uint32.
+    """
+    bits = jax.lax.bitcast_convert_type(grid_map.sdf, jnp.int32)
+    h, w = bits.shape
+    cell = jax.lax.broadcasted_iota(jnp.int32, (h, w), 0) * w
+    cell = cell + jax.lax.broadcasted_iota(jnp.int32, (h, w), 1)
+    # Odd multipliers (int32 arithmetic wraps): invertible modulo 2^32.
+    m1 = (cell * jnp.int32(-1640531535)) | 1
+    m2 = ((cell ^ jnp.int32(0x5BD1E995)) * jnp.int32(-2048144777)) | 1
+    mixed = bits ^ jax.lax.shift_right_logical(bits, jnp.int32(15))
+    geometry = jax.lax.bitcast_convert_type(
+        jnp.concatenate(
+            [grid_map.resolution.reshape(1), grid_map.origin.reshape(2)]
+        ).astype(jnp.float32),
+        jnp.int32,
+    )
+    # Rows first: XLA adds whole rows vectorised, then reduces one row.
+    first = jnp.sum(jnp.sum(bits * m1, axis=0))
+    second = jnp.sum(jnp.sum(mixed * m2, axis=0))
+    first = first + jnp.sum(geometry * jnp.array([3, 5, 7]))
+    second = second + jnp.sum(geometry * jnp.array([11, 13, 17]))
+    return jax.lax.bitcast_convert_type(jnp.stack([first, second]), jnp.uint32)
+
+
 def safe_norm(v: jax.Array, axis: int = -1) -> jax.Array:
     """Euclidean norm whose gradient is finite (zero) at v = 0."""
     sq = jnp.sum(v * v, axis=axis)

@@ -31,7 +31,7 @@ import optax
 
 from . import metrics, resources, roadmap, search, sharding, smoothing
 from .collision import PATH_EXACT_CHUNK, certify_segments
-from .maps import GridMap, stack_maps
+from .maps import GridMap, map_fingerprint, stack_maps
 from .sampling import sample_nodes
 
 METHODS = ("astar-prm", "prm", "lazy-prm")
@@ -727,10 +727,20 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
         )
         lazy_done = jnp.array(True)
     cost = found.cost[1]
+    # A lazy search leaves edges unchecked: no record of their certificate.
+    certified = (
+        dict(
+            radius=jnp.asarray(params.radius, jnp.float32),
+            mu=jnp.asarray(params.mu, jnp.float32),
+            map_key=map_fingerprint(grid_map),
+        )
+        if not lazy
+        else {}
+    )
     kept = (
         roadmap.Roadmap(
             xy, valid, nbr, weight, k_node, found.cost, found.parent,
-            jnp.int32(0),
+            jnp.int32(0), **certified,
         )
         if config.keep_roadmap
         else None

@@ -8,7 +8,15 @@ has moved on), `replan` reuses it instead of planning from scratch:
 1. every node and every edge is re-certified against the new map in one
    vectorised pass (`roadmap.certify_edges`, the planner's certificate), and
    the weights are recomputed from the new distance field; edges that fail
-   are removed, so a blocked edge is never used;
+   are removed, so a blocked edge is never used. Given `previous_map`, the
+   map the roadmap was certified on (checked by `maps.map_fingerprint`),
+   only the edges whose certificate or weight reads a cell where the
+   distance field changed are re-certified and re-weighed (at most
+   `recheck_capacity` slots per roadmap; more, in any roadmap of the batch,
+   and every edge is). The other edges read only unchanged cells, so their
+   old verdicts and weights are the ones a full pass would compute: the
+   result is the same, bit for bit (unless an exact-stage buffer overflows,
+   which is flagged either way);
 2. repair: `repair_nodes` fresh samples are drawn around the blocked edges
    (where the old roadmap lost connectivity) and, given `previous_map`, in
    cells that were occupied and are now free; they take the slots of nodes
@@ -53,7 +61,7 @@ import numpy as np
 
 from . import roadmap, search
 from .collision import certify_segments, collision_field, points_free
-from .maps import GridMap
+from .maps import GridMap, map_fingerprint
 from .planner import (
     PlannerConfig,
     PlanResult,
@@ -72,6 +80,15 @@ from .roadmap import Roadmap
 _FREED_BLOCK = 8
 # Tries per repair sample to land in a freed cell of its block.
 _FREED_TRIES = 4
+# Side, in cells, of the blocks in which distance-field changes are counted.
+_CHANGE_BLOCK = 4
+# The vmap axis of a batch of replans (a batch-wide choice of re-check).
+_BATCH_AXIS = "replan_batch"
+# Smallest batch that re-checks locally by default (`ReplanConfig`): the
+# map comparison and fingerprints are paid once per call, the savings per
+# problem (`experiments/ab_compare.py --replan`, 2-core CPU: 11.8 against
+# 10.5 ms a replan at batch 1, 3.2 against 3.6 ms at batch 16).
+LOCAL_RECHECK_BATCH = 8
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,11 +103,17 @@ class ReplanConfig:
       repair_nodes: R, fresh samples per replan (>= 0), placed in the slots
         of invalid or isolated nodes (fewer where fewer slots are free).
       warm_start: reuse the previous search costs where that is sound.
+      recheck_capacity: edge slots per roadmap re-certified when a
+        `previous_map` is given and only part of the field changed; 0
+        re-certifies every edge always. None: N * K // 8 for batches of
+        `LOCAL_RECHECK_BATCH` or more, 0 below, where comparing the maps
+        costs more than the re-check saves.
     """
 
     planner: PlannerConfig = PlannerConfig(keep_roadmap=True)
     repair_nodes: int = 32
     warm_start: bool = True
+    recheck_capacity: int | None = None
 
     def __post_init__(self):
         if not isinstance(self.planner, PlannerConfig):
@@ -105,6 +128,25 @@ class ReplanConfig:
             )
         if not isinstance(self.warm_start, bool):
             raise ValueError(f"warm_start={self.warm_start!r} must be a bool")
+        c = self.recheck_capacity
+        slots = self.planner.n_nodes * self.planner.k_max
+        if c is not None and (
+            not isinstance(c, int | np.integer)
+            or isinstance(c, bool)
+            or not 0 <= c <= slots
+        ):
+            raise ValueError(
+                f"recheck_capacity={c!r} must be None or an int in [0, "
+                f"n_nodes * k_max = {slots}]"
+            )
+
+    def recheck_slots(self, batch: int) -> int:
+        """The static re-check capacity for a batch of this size."""
+        if self.recheck_capacity is not None:
+            return int(self.recheck_capacity)
+        if batch < LOCAL_RECHECK_BATCH:
+            return 0
+        return self.planner.n_nodes * self.planner.k_max // 8
 
 
 class ReplanResult(NamedTuple):
@@ -115,6 +157,8 @@ class ReplanResult(NamedTuple):
     repaired_nodes: jax.Array  # int32 repair samples placed (valid or not)
     warm_started: jax.Array  # bool, the search started from old costs
     sweeps: jax.Array  # int32 relaxation sweeps
+    rechecked_edges: jax.Array  # int32 old edge slots re-certified
+    local_recheck: jax.Array  # bool, only edges near changes re-certified
 
     @property
     def roadmap(self) -> Roadmap:
@@ -146,6 +190,99 @@ class _Params(NamedTuple):
 def _edge_weights(grid_map, a, b, length, mu):
     """Eq. 2's clearance-weighted length, as `roadmap.edge_weights` has it."""
     return length * (1.0 + mu * roadmap.clearance_potential(grid_map, a, b))
+
+
+def _change_table(previous_map, grid_map):
+    """Summed-area table of the blocks where the distance field changed.
+
+    Returns:
+      [HB + 1, WB + 1] float32: entry (i, j) counts the changed blocks of
+      _CHANGE_BLOCK^2 cells above row block i and left of column block j
+      (exact: at most HB * WB < 2^24).
+    """
+    side = _CHANGE_BLOCK
+    h, w = grid_map.shape
+    hb, wb = -(-h // side), -(-w // side)
+    changed = previous_map.sdf != grid_map.sdf
+    changed = jnp.pad(changed, ((0, hb * side - h), (0, wb * side - w)))
+    # Columns, then rows: XLA reduces one axis at a time faster on CPU.
+    blocks = changed.reshape(hb * side, wb, side).any(axis=2)
+    blocks = blocks.reshape(hb, side, wb).any(axis=1)
+    rows = np.tril(np.ones((hb + 1, hb), np.float32), -1)
+    cols = np.triu(np.ones((wb, wb + 1), np.float32), 1)
+    hp = jax.lax.Precision.HIGHEST
+    return jnp.dot(
+        jnp.dot(rows, blocks.astype(jnp.float32), precision=hp),
+        cols,
+        precision=hp,
+    )
+
+
+def _near_change(table, grid_map, xy, nbr, margin):
+    """[N, K] True where an edge's bounding box, grown by `margin` cells,
+    meets a block whose distance field changed.
+
+    Every cell a segment's certificate or weight reads lies within
+    `margin` cells of the segment, so an edge that is False here reads
+    only unchanged cells.
+    """
+    n, k = nbr.shape
+    h, w = grid_map.shape
+    res = grid_map.resolution
+    col = (xy[:, 0] - grid_map.origin[0]) / res
+    row = h - (xy[:, 1] - grid_map.origin[1]) / res
+    col_pad = jnp.concatenate([col, jnp.zeros((1,), col.dtype)])
+    row_pad = jnp.concatenate([row, jnp.zeros((1,), row.dtype)])
+    col_b, row_b = col_pad[nbr], row_pad[nbr]
+    col_a = jnp.broadcast_to(col[:, None], (n, k))
+    row_a = jnp.broadcast_to(row[:, None], (n, k))
+
+    def block(x, size):
+        cell = jnp.clip(jnp.floor(x), 0, size - 1).astype(jnp.int32)
+        return cell // _CHANGE_BLOCK
+
+    c0 = block(jnp.minimum(col_a, col_b) - margin, w)
+    c1 = block(jnp.maximum(col_a, col_b) + margin, w) + 1
+    r0 = block(jnp.minimum(row_a, row_b) - margin, h)
+    r1 = block(jnp.maximum(row_a, row_b) + margin, h) + 1
+    count = table[r1, c1] - table[r0, c1] - table[r1, c0] + table[r0, c0]
+    return count > 0
+
+
+def _recheck_edges(
+    grid_map, xy, nbr, old_weight, keep, near, p, cfg, capacity, certify
+):
+    """Re-certifies and re-weighs only the kept slots near a change.
+
+    Returns:
+      (weight [N, K] float32, inf where absent or blocked; overflow []).
+    """
+    n, k = nbr.shape
+    e = n * k
+    slots = search._compact((keep & near).reshape(-1), capacity, e)
+    slot_c = jnp.minimum(slots, e - 1)
+    rows = slot_c // k
+    cols = nbr.reshape(-1)[slot_c]
+    a = xy[rows]
+    b = xy[jnp.minimum(cols, n - 1)]
+    # The lengths of the whole table, as a full pass computes them: XLA may
+    # round a gathered subset's arithmetic differently.
+    length = roadmap.table_segments(xy, nbr)[2][slot_c]
+    present = (slots < e) & (length > 1e-3 * grid_map.resolution)
+    check = certify_segments(
+        grid_map,
+        a,
+        b,
+        p.radius,
+        buffer_size=_buffer_size(cfg, capacity),
+        active=present,
+        **certify,
+    )
+    fresh = roadmap.slot_weights(grid_map, xy, rows, cols, length, p.mu)
+    fresh = jnp.where(check.free, fresh, jnp.inf)
+    weight = jnp.where(keep & ~near, old_weight, jnp.inf).reshape(-1)
+    weight = weight.at[slots].set(fresh, mode="drop")
+    return weight.reshape(n, k), check.overflow
 
 
 def _repair_points(key, grid_map, previous_map, xy, old_nbr, blocked, count):
@@ -258,8 +395,10 @@ def _replan_one(
     goal,
     p,
     config: ReplanConfig,
+    capacity: int,
 ):
-    """Replans one problem; every argument but config is traced."""
+    """Replans one problem; every argument but config and capacity (the
+    static re-check capacity, 0 for none) is traced."""
     cfg = config.planner
     n, k_max = rm.nbr.shape
     c = cfg.candidates
@@ -296,15 +435,49 @@ def _replan_one(
     valid_pad = jnp.concatenate([valid, jnp.zeros((1,), bool)])
     keep = had & valid[:, None] & valid_pad[old_nbr]
     keep = keep & ~moved[old_nbr] & ~moved[:n, None]
-    weight, check = roadmap.certify_edges(
-        grid_map,
-        xy,
-        jnp.where(keep, old_nbr, n),
-        p.radius,
-        p.mu,
-        buffer_size=_buffer_size(cfg, n * k_max),
-        **certify,
-    )
+
+    def full_check():
+        w, check = roadmap.certify_edges(
+            grid_map,
+            xy,
+            jnp.where(keep, old_nbr, n),
+            p.radius,
+            p.mu,
+            buffer_size=_buffer_size(cfg, n * k_max),
+            **certify,
+        )
+        return w, check.overflow, jnp.sum(keep, dtype=jnp.int32)
+
+    local = previous_map is not None and rm.map_key is not None and capacity > 0
+    if local:
+        margin = cfg.window + 2
+        near = _near_change(
+            _change_table(previous_map, grid_map), grid_map, xy, old_nbr,
+            margin,
+        )  # fmt: skip
+        n_near = jnp.sum(keep & near, dtype=jnp.int32)
+        same = (
+            jnp.all(map_fingerprint(previous_map) == rm.map_key)
+            & (p.radius == rm.radius)
+            & (p.mu == rm.mu)
+        )
+        fits = same & (n_near <= capacity)
+        # One choice for the whole batch: a cond inside vmap would run both.
+        use_local = jax.lax.pmin(fits.astype(jnp.int32), _BATCH_AXIS) > 0
+
+        def local_check():
+            w, overflow = _recheck_edges(
+                grid_map, xy, old_nbr, rm.weight, keep, near, p, cfg,
+                capacity, certify,
+            )  # fmt: skip
+            return w, overflow, n_near
+
+        weight, edge_overflow, rechecked = jax.lax.cond(
+            use_local, local_check, full_check
+        )
+    else:
+        use_local = jnp.array(False)
+        weight, edge_overflow, rechecked = full_check()
     free = jnp.isfinite(weight)
     # A moved endpoint's edges are rebuilt, not blocked.
     blocked = had & ~free & ~moved[old_nbr] & ~moved[:n, None]
@@ -431,9 +604,11 @@ def _replan_one(
     result = _finish_plan(
         grid_map, xy, valid, nbr, weight, node_path._replace(nodes=path_nodes),
         found, cost, h_search, eta, start_ok, goal_ok, p, cfg,
-        edge_overflow=check.overflow | row_check.overflow,
+        edge_overflow=edge_overflow | row_check.overflow,
         kept_roadmap=Roadmap(
-            xy, valid, nbr, weight, k_node, found.cost, found.parent, source
+            xy, valid, nbr, weight, k_node, found.cost, found.parent, source,
+            jnp.asarray(p.radius, jnp.float32), jnp.asarray(p.mu, jnp.float32),
+            map_fingerprint(grid_map),
         ),
         field=field,
     )  # fmt: skip
@@ -443,6 +618,8 @@ def _replan_one(
         repaired_nodes=repaired,
         warm_started=warm,
         sweeps=found.sweeps,
+        rechecked_edges=rechecked,
+        local_recheck=use_local,
     )
 
 
@@ -458,11 +635,13 @@ def _replan_vmapped(
     axes,
 ):
     map_axis, prev_axis = axes
+    capacity = config.recheck_slots(keys.shape[0])
     return jax.vmap(
         lambda key, rm, m, pm, s, g, p: _replan_one(
-            key, rm, m, pm, s, g, p, config
+            key, rm, m, pm, s, g, p, config, capacity
         ),
         in_axes=(0, 0, map_axis, prev_axis, 0, 0, 0),
+        axis_name=_BATCH_AXIS,
     )(keys, roadmaps, grid_maps, previous_maps, starts, goals, params)
 
 
@@ -561,6 +740,13 @@ def _prepare(
     return keys, grid_map, prev, s, g, p, axes, views
 
 
+def _resolved(config: ReplanConfig, batch: int) -> ReplanConfig:
+    """The config with its re-check capacity for this batch made explicit,
+    so configs that compile to the same program share one compile."""
+    capacity = config.recheck_slots(batch)
+    return dataclasses.replace(config, recheck_capacity=capacity)
+
+
 def _keywords(k, radius, eta, mu, score_weight, smoothing_weights) -> dict:
     """The traced keyword parameters, by `prepare_batch`'s names."""
     return dict(
@@ -602,7 +788,10 @@ def replan_batch(
       keys: [B] typed PRNG keys or uint32 [B, 2] (repair samples).
       config: static `ReplanConfig`.
       previous_maps: optional maps the roadmaps were certified on (as
-        grid_maps); then freed cells also get repair samples.
+        grid_maps); then freed cells also get repair samples, and only
+        edges near changes of the distance field are re-certified where
+        `config.recheck_slots(B)` allows it (a map that is not the
+        roadmap's, by its fingerprint, re-certifies every edge).
       k, radius, eta, mu, score_weight, smoothing_weights: traced, as in
         `plan_batch` (use the radius and mu the roadmaps were built with
         or larger: every edge is re-certified with these).
@@ -625,6 +814,7 @@ def replan_batch(
         previous_maps,
         params,
     )
+    config = _resolved(config, s.shape[0])
     return _replan_jit(keys, roadmaps, grid_map, prev, s, g, p, config, axes)
 
 
@@ -727,5 +917,6 @@ def replan(
     r = float(np.asarray(p.radius)[0])
     _check_endpoint("start", start, occ, res, origin, r)
     _check_endpoint("goal", goal, occ, res, origin, r)
+    config = _resolved(config, 1)
     out = _replan_jit(keys, roadmap, gm, prev, s, g, p, config, axes)
     return jax.tree.map(lambda x: x[0], out)

@@ -51,6 +51,11 @@ class Roadmap(NamedTuple):
     cost: jax.Array | None = None  # [N] float32 cost from `source`, inf
     parent: jax.Array | None = None  # [N] int32 parent towards source, N
     source: jax.Array | None = None  # [] int32 node searched from (0 or 1)
+    # What the edges were certified and weighed with (None where unknown),
+    # so a replan may keep the verdicts of edges far from any change:
+    radius: jax.Array | None = None  # [] float32 robot radius, metres
+    mu: jax.Array | None = None  # [] float32 clearance weight of the weights
+    map_key: jax.Array | None = None  # [2] uint32 `maps.map_fingerprint`
 
 
 class RoadmapStats(NamedTuple):
@@ -495,6 +500,23 @@ def _mean3(x, y, z):
     return (x + y + z) / 3.0
 
 
+def table_segments(xy: jax.Array, nbr: jax.Array):
+    """The segments of a neighbour table, flattened.
+
+    Args:
+      xy: [N, 2] node positions, metres.
+      nbr: [N, K] int32 neighbour table, sentinel N (the origin stands in).
+
+    Returns:
+      (a [N * K, 2], b [N * K, 2], length [N * K] float32 metres).
+    """
+    n, k = nbr.shape
+    xy_pad = jnp.concatenate([xy, jnp.zeros((1, 2), xy.dtype)])
+    a = jnp.broadcast_to(xy[:, None, :], (n, k, 2)).reshape(-1, 2)
+    b = xy_pad[nbr].reshape(-1, 2)
+    return a, b, segment_length(a, b)
+
+
 def certify_table(
     grid_map: GridMap,
     xy: jax.Array,
@@ -520,10 +542,7 @@ def certify_table(
       flattened slots). Absent slots and coincident nodes are not free.
     """
     n, k = nbr.shape
-    xy_pad = jnp.concatenate([xy, jnp.zeros((1, 2), xy.dtype)])
-    a = jnp.broadcast_to(xy[:, None, :], (n, k, 2)).reshape(-1, 2)
-    b = xy_pad[nbr].reshape(-1, 2)
-    length = segment_length(a, b)
+    a, b, length = table_segments(xy, nbr)
     # Coincident nodes would give zero-weight edges and parent cycles.
     present = (nbr < n).reshape(-1) & (length > 1e-3 * grid_map.resolution)
     if field is None and window <= 2:
@@ -566,6 +585,31 @@ def edge_weights(grid_map: GridMap, xy, nbr, length, mu) -> jax.Array:
     phi = _mean3(
         jnp.broadcast_to(phi_node[:n, None], (n, k)),
         _phi(grid_map, 0.5 * (xy[:, None, :] + xy_pad[nbr])),
+        phi_node[nbr],
+    )
+    return length * (1.0 + mu * phi)
+
+
+def slot_weights(grid_map: GridMap, xy, rows, nbr, length, mu) -> jax.Array:
+    """`edge_weights` of chosen slots, with the same arithmetic.
+
+    Args:
+      xy: [N, 2] node positions, metres.
+      rows: [...] int32 node of each slot (< N).
+      nbr: [...] int32 its neighbour, sentinel N.
+      length: [...] edge lengths, metres.
+      mu: [] potential weight (traced).
+
+    Returns:
+      [...] float32, as `edge_weights` gives for the same slots.
+    """
+    xy_pad = jnp.concatenate([xy, jnp.zeros((1, 2), xy.dtype)])
+    phi_node = jnp.concatenate(
+        [_phi(grid_map, xy), jnp.ones((1,), jnp.float32)]
+    )
+    phi = _mean3(
+        phi_node[rows],
+        _phi(grid_map, 0.5 * (xy[rows] + xy_pad[nbr])),
         phi_node[nbr],
     )
     return length * (1.0 + mu * phi)

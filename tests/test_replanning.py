@@ -17,7 +17,7 @@ from jaxprm import (
     replan_batch,
     search,
 )
-from jaxprm.replanning import _replan_jit
+from jaxprm.replanning import LOCAL_RECHECK_BATCH, _replan_jit
 
 START, GOAL = (2.0, 2.0), (27.0, 17.0)
 RADIUS = 0.3
@@ -279,3 +279,119 @@ def test_bad_input_raises_before_tracing(scene):
             CONFIG,
             previous_map=GridMap.from_occupancy(np.zeros((5, 5), bool)),
         )
+
+
+def _same_roadmaps(a, b):
+    for name in ("nodes", "node_valid", "nbr", "weight", "k_node", "cost"):
+        assert np.array_equal(
+            np.asarray(getattr(a, name)), np.asarray(getattr(b, name))
+        ), name
+
+
+def test_local_recheck_equals_full_recheck(scene):
+    """Re-certifying only edges near the change gives the same bits as
+    re-certifying all, with clearance-weighted edges too."""
+    keys = jax.random.split(jax.random.key(5), B)
+    first = plan_batch(
+        scene["map"],
+        [START] * B,
+        [GOAL] * B,
+        keys,
+        CONFIG.planner,
+        radius=RADIUS,
+        mu=0.5,
+    )
+    slots = np.asarray(np.isfinite(first.roadmap.weight)).sum(axis=(1, 2))
+
+    def run(new_map, config):
+        return replan_batch(
+            first.roadmap,
+            new_map,
+            [START] * B,
+            [GOAL] * B,
+            keys,
+            config,
+            previous_maps=scene["map"],
+            radius=RADIUS,
+            mu=0.5,
+        )
+
+    full_config = ReplanConfig(CONFIG.planner, 16, recheck_capacity=0)
+    # In this small room the block in the gap changes the distance field
+    # over a fifth of the map; the corner block far less.
+    for new_map, capacity, share in (
+        (scene["new"], 1024, 0.9),
+        (scene["far"], 1024, 0.25),
+    ):
+        config = ReplanConfig(CONFIG.planner, 16, recheck_capacity=capacity)
+        local, full = run(new_map, config), run(new_map, full_config)
+        assert np.asarray(local.local_recheck).all()
+        assert not np.asarray(full.local_recheck).any()
+        rechecked = np.asarray(local.rechecked_edges)
+        assert (rechecked > 0).all() and (rechecked < share * slots).all()
+        assert (np.asarray(full.rechecked_edges) > rechecked).all()
+        _same_roadmaps(local.roadmap, full.roadmap)
+        for name in ("blocked_edges", "repaired_nodes", "sweeps"):
+            assert np.array_equal(
+                np.asarray(getattr(local, name)),
+                np.asarray(getattr(full, name)),
+            ), name
+        for name in ("path", "path_count", "status", "cost", "length"):
+            assert np.array_equal(
+                np.asarray(getattr(local.plan, name)),
+                np.asarray(getattr(full.plan, name)),
+            ), name
+    # On an unchanged map nothing is re-checked and nothing changes.
+    same = run(
+        scene["map"], ReplanConfig(CONFIG.planner, 16, recheck_capacity=1024)
+    )
+    assert np.asarray(same.local_recheck).all()
+    assert not np.asarray(same.rechecked_edges).any()
+    assert np.array_equal(
+        np.asarray(same.roadmap.weight), np.asarray(first.roadmap.weight)
+    )
+
+
+def test_local_recheck_only_with_the_certified_map_and_parameters(scene):
+    """A previous map that is not the roadmap's, another radius or mu, or
+    more changed edges than the capacity: every edge is re-certified."""
+    first = scene["first"]
+    keys = jax.random.split(jax.random.key(6), B)
+
+    roomy = ReplanConfig(CONFIG.planner, 16, recheck_capacity=1024)
+
+    def run(config=roomy, previous=scene["map"], **kw):
+        params = dict(radius=RADIUS) | kw
+        return replan_batch(
+            first.roadmap,
+            scene["new"],
+            [START] * B,
+            [GOAL] * B,
+            keys,
+            config,
+            previous_maps=previous,
+            **params,
+        )
+
+    full = ReplanConfig(CONFIG.planner, 16, recheck_capacity=0)
+    tiny = ReplanConfig(CONFIG.planner, 16, recheck_capacity=1)
+    assert np.asarray(run().local_recheck).all()
+    # (previous_map also places repair samples: compare like with like.)
+    for out, reference in (
+        (run(previous=scene["far"]), run(full, previous=scene["far"])),
+        (run(tiny), run(full)),
+    ):
+        assert not np.asarray(out.local_recheck).any()
+        _same_roadmaps(out.roadmap, reference.roadmap)
+    for out in (run(radius=0.35), run(mu=0.1)):
+        assert not np.asarray(out.local_recheck).any()
+    # One roadmap of the batch certified on another map: all re-check.
+    mixed = [scene["map"]] * (B - 1) + [scene["far"]]
+    assert not np.asarray(run(previous=mixed).local_recheck).any()
+    with pytest.raises(ValueError, match="recheck_capacity"):
+        ReplanConfig(CONFIG.planner, recheck_capacity=-1)
+    # The default: off for small batches, N * K / 8 slots from 8 problems.
+    assert CONFIG.recheck_slots(LOCAL_RECHECK_BATCH - 1) == 0
+    assert CONFIG.recheck_slots(LOCAL_RECHECK_BATCH) == 256 * 8 // 8
+    assert roomy.recheck_slots(1) == 1024
+    assert not np.asarray(run(CONFIG).local_recheck).any()
