@@ -13,6 +13,7 @@ and compares the plans and the roadmaps' common fields.
 
     python experiments/ab_compare.py BASE_COMMIT [--batch 64]
         [--calls 21] [--smoothing none] [--nodes 1000] [--replan]
+        [--recheck CAPACITY]
 """
 
 from __future__ import annotations
@@ -77,6 +78,10 @@ def replanner_for(pkg, args):
         n_nodes=args.nodes, smoothing=args.smoothing, keep_roadmap=True
     )
     replan_config = pkg.ReplanConfig(config, repair_nodes=32)
+    if args.recheck is not None and pkg is jaxprm:
+        replan_config = pkg.ReplanConfig(
+            config, repair_nodes=32, recheck_capacity=args.recheck
+        )
     starts = np.tile(start, (args.batch, 1))
     goals = np.tile(goal, (args.batch, 1))
     keys = jax.random.split(jax.random.key(0), args.batch)
@@ -125,6 +130,13 @@ def main() -> None:
     parser.add_argument("--smoothing", default="none")
     parser.add_argument("--nodes", type=int, default=1000)
     parser.add_argument("--replan", action="store_true")
+    parser.add_argument(
+        "--recheck",
+        type=int,
+        default=None,
+        help="recheck_capacity of the working tree's replans (default: its "
+        "default)",
+    )
     args = parser.parse_args()
     make = replanner_for if args.replan else planner_for
     with tempfile.TemporaryDirectory() as tmp:

@@ -10,8 +10,9 @@ One command runs everything and writes experiments/results/dynamic/::
    it). On the new map `replan_batch` (repair_nodes = 32, warm start) and
    `plan_batch` from scratch are timed, median of `--repeats` calls after
    compilation, for the default gradient smoothing and for
-   smoothing="none" (the roadmap part alone), at batch 1 and at the
-   scenario's batch (each problem the reference one with its own key).
+   smoothing="none" (the roadmap part alone), at batch 1, at the
+   scenario's batch and at batch 64 (each problem the reference one with
+   its own key).
 2. Scenario. A batch of robots crosses the warehouse at 5 m/s while
    pallets are dropped into and taken from the aisles and shelves (grid
    frames of a `TimedMap`) and AGVs (discs of radius 1.5 m, 2 m/s) shuttle
@@ -29,7 +30,8 @@ One command runs everything and writes experiments/results/dynamic/::
    benchmark.csv and dynamic.gif (the run, matplotlib PillowWriter).
 
 `--quick` runs 4 robots, 10 steps and 3 repeats, batch 1 benchmark only
-with the default smoothing plus smoothing="none" at the scenario batch.
+with the default smoothing plus smoothing="none" at the scenario batch
+and at batch 64.
 """
 
 from __future__ import annotations
@@ -66,6 +68,7 @@ AGV_RADIUS = 1.5
 HORIZON = 2.0  # s, AGVs swept into the planning map
 N_NODES, K = 1000, 10
 REPAIR = 32
+BIG_BATCH = 64
 
 # (start, goal) in world metres; robot 0 is the reference problem.
 PAIRS = [
@@ -199,6 +202,11 @@ def benchmark(grid_map, start, goal, batch, smoothing, repeats):
         replan_length=float(np.mean(np.asarray(out.plan.length)[ok_r])),
         scratch_length=float(np.mean(np.asarray(scratch.length)[ok_s])),
         blocked_edges=float(np.mean(np.asarray(out.blocked_edges))),
+        rechecked=(
+            f"{np.mean(np.asarray(out.rechecked_edges)):.0f} near the change"
+            if np.asarray(out.local_recheck).all()
+            else "all"
+        ),
         sweeps_replan=float(np.mean(np.asarray(out.sweeps))),
         sweeps_scratch=float(np.mean(np.asarray(scratch.sweeps))),
         warm=bool(np.asarray(out.warm_started).all()),
@@ -588,8 +596,9 @@ def write_tables(bench_rows, rows, robots, steps, dt, args):
         "",
         "| smoothing | batch | replan ms | scratch ms | speedup | "
         "replan length (m) | scratch length (m) | success replan / scratch "
-        "| blocked edges | sweeps replan / scratch | oracle clearance (m) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| blocked edges | edges re-checked | sweeps replan / scratch | "
+        "oracle clearance (m) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for b in bench_rows:
         lines.append(
@@ -597,7 +606,8 @@ def write_tables(bench_rows, rows, robots, steps, dt, args):
             f"{fmt(b['scratch_ms'])} | {fmt(b['speedup'])}x | "
             f"{fmt(b['replan_length'])} | {fmt(b['scratch_length'])} | "
             f"{b['replan_success']} / {b['scratch_success']} | "
-            f"{fmt(b['blocked_edges'], 0)} | {fmt(b['sweeps_replan'])} / "
+            f"{fmt(b['blocked_edges'], 0)} | {b['rechecked']} | "
+            f"{fmt(b['sweeps_replan'])} / "
             f"{fmt(b['sweeps_scratch'])} | {fmt(b['oracle_clearance'], 2)} |"
         )
     rep = [r for r in rows if np.isfinite(r["replan_ms_per_robot"])]
@@ -700,6 +710,9 @@ def main():
     if not args.quick:
         runs = [("gradient", 1), ("none", 1)]
         runs += [("gradient", args.robots), ("none", args.robots)]
+    # The batch of the performance targets, where replans re-check only
+    # the edges near the change (`ReplanConfig.recheck_capacity`).
+    runs.append(("none", BIG_BATCH))
     for smoothing, batch in runs:
         row = benchmark(grid_map, start, goal, batch, smoothing, args.repeats)
         print(row, flush=True)

@@ -86,9 +86,9 @@ _CHANGE_BLOCK = 4
 _BATCH_AXIS = "replan_batch"
 # Smallest batch that re-checks locally by default (`ReplanConfig`): the
 # map comparison and fingerprints are paid once per call, the savings per
-# problem (`experiments/ab_compare.py --replan`, 2-core CPU: 11.8 against
-# 10.5 ms a replan at batch 1, 3.2 against 3.6 ms at batch 16).
-LOCAL_RECHECK_BATCH = 8
+# problem (`experiments/ab_compare.py --replan`, 2-core CPU, ms a replan
+# without -> with: 8.8 -> 9.8 at batch 1, 5.6 -> 5.5 at batch 4).
+LOCAL_RECHECK_BATCH = 4
 
 
 @dataclasses.dataclass(frozen=True)

@@ -6,6 +6,8 @@ Nothing here imports jaxprm's collision code.
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -51,32 +53,50 @@ class ObstacleOracle:
         q = uv[inside]
         if len(q):
             d_centre, _ = self.tree.query(q)
-            best = np.full(len(q), np.inf)
+            # Every square whose centre is within d_centre + sqrt(2)/2 (each
+            # group holds at least the nearest centre), all groups at once.
             groups = self.tree.query_ball_point(q, d_centre + 0.7072)
-            for i, idx in enumerate(groups):
-                c = self.centres[idx]
-                gap = np.maximum(np.abs(q[i] - c) - 0.5, 0.0)
-                best[i] = np.sqrt((gap**2).sum(1)).min()
-            out[inside] = best
+            counts = np.fromiter(map(len, groups), int, len(groups))
+            idx = np.fromiter(itertools.chain.from_iterable(groups), int)
+            owner = np.repeat(np.arange(len(q)), counts)
+            gap = np.maximum(np.abs(q[owner] - self.centres[idx]) - 0.5, 0.0)
+            d = np.sqrt((gap**2).sum(1))
+            starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+            out[inside] = np.minimum.reduceat(d, starts)
         return (out * self.res).reshape(shape)
 
     def segment_distance(self, a, b, spacing_cells=0.02) -> float:
         """Minimum distance (metres) over dense samples of segment a-b."""
-        a = np.asarray(a, np.float64)
-        b = np.asarray(b, np.float64)
-        length = np.linalg.norm(b - a) / self.res
-        n = max(2, int(np.ceil(length / spacing_cells)) + 1)
-        t = np.linspace(0.0, 1.0, n)[:, None]
-        return float(self.distance(a + t * (b - a)).min())
+        return float(self.segment_distances([a], [b], spacing_cells)[0])
+
+    def segment_distances(self, a, b, spacing_cells=0.02) -> np.ndarray:
+        """[M] minimum distance (metres) over dense samples of each segment.
+
+        Segment i runs from a[i] to b[i] ([M, 2] world points); its samples
+        are np.linspace(0, 1, n) along it, n at least 2 and spaced at most
+        spacing_cells cells apart, all segments in one distance query.
+        """
+        a = np.asarray(a, np.float64).reshape(-1, 2)
+        b = np.asarray(b, np.float64).reshape(-1, 2)
+        length = np.linalg.norm(b - a, axis=1) / self.res
+        n = np.maximum(2, np.ceil(length / spacing_cells).astype(int) + 1)
+        owner = np.repeat(np.arange(len(a)), n)
+        starts = np.concatenate([[0], np.cumsum(n)[:-1]]).astype(int)
+        k = np.arange(n.sum()) - starts[owner]
+        # np.linspace's arithmetic: k * (1 / (n - 1)), the end exactly 1.
+        t = k * (1.0 / (n[owner] - 1))
+        t[k == n[owner] - 1] = 1.0
+        t = t[:, None]
+        d = self.distance(a[owner] + t * (b[owner] - a[owner]))
+        return np.minimum.reduceat(d, starts)
 
     def path_distance(self, points, spacing_cells=0.02) -> float:
         """Minimum distance (metres) along a polyline [n, 2]."""
         pts = np.asarray(points, np.float64)
         if len(pts) == 1:
             return float(self.distance(pts)[0])
-        return min(
-            self.segment_distance(p, q, spacing_cells)
-            for p, q in zip(pts[:-1], pts[1:], strict=True)
+        return float(
+            self.segment_distances(pts[:-1], pts[1:], spacing_cells).min()
         )
 
 

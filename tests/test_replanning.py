@@ -22,10 +22,15 @@ from jaxprm.replanning import LOCAL_RECHECK_BATCH, _replan_jit
 START, GOAL = (2.0, 2.0), (27.0, 17.0)
 RADIUS = 0.3
 B = 4
+# Local re-checks with room to spare: in this small room one new block
+# changes the distance field over a fifth of the map, near most edges.
 CONFIG = ReplanConfig(
     PlannerConfig(n_nodes=256, k_max=8, keep_roadmap=True, smoothing="none"),
     repair_nodes=16,
+    recheck_capacity=1024,
 )
+FULL = ReplanConfig(CONFIG.planner, 16, recheck_capacity=0)
+DEFAULT = ReplanConfig(CONFIG.planner, 16)  # N * K / 8 = 256 slots at B = 4
 
 
 def one(tree, i):
@@ -76,6 +81,7 @@ def test_replanned_paths_are_collision_free_in_the_new_map(scene, replanned):
     oracle = ObstacleOracle(scene["new_occ"], 0.5)
     ok = np.asarray(replanned.success)
     assert ok.sum() >= B - 1
+    assert np.asarray(replanned.local_recheck).all()
     # The new block cuts old edges, and repair nodes were placed.
     assert (np.asarray(replanned.blocked_edges) > 0).all()
     assert (np.asarray(replanned.repaired_nodes) > 0).all()
@@ -316,15 +322,10 @@ def test_local_recheck_equals_full_recheck(scene):
             mu=0.5,
         )
 
-    full_config = ReplanConfig(CONFIG.planner, 16, recheck_capacity=0)
     # In this small room the block in the gap changes the distance field
     # over a fifth of the map; the corner block far less.
-    for new_map, capacity, share in (
-        (scene["new"], 1024, 0.9),
-        (scene["far"], 1024, 0.25),
-    ):
-        config = ReplanConfig(CONFIG.planner, 16, recheck_capacity=capacity)
-        local, full = run(new_map, config), run(new_map, full_config)
+    for new_map, share in ((scene["new"], 0.9), (scene["far"], 0.25)):
+        local, full = run(new_map, CONFIG), run(new_map, FULL)
         assert np.asarray(local.local_recheck).all()
         assert not np.asarray(full.local_recheck).any()
         rechecked = np.asarray(local.rechecked_edges)
@@ -342,9 +343,7 @@ def test_local_recheck_equals_full_recheck(scene):
                 np.asarray(getattr(full.plan, name)),
             ), name
     # On an unchanged map nothing is re-checked and nothing changes.
-    same = run(
-        scene["map"], ReplanConfig(CONFIG.planner, 16, recheck_capacity=1024)
-    )
+    same = run(scene["map"], CONFIG)
     assert np.asarray(same.local_recheck).all()
     assert not np.asarray(same.rechecked_edges).any()
     assert np.array_equal(
@@ -358,9 +357,7 @@ def test_local_recheck_only_with_the_certified_map_and_parameters(scene):
     first = scene["first"]
     keys = jax.random.split(jax.random.key(6), B)
 
-    roomy = ReplanConfig(CONFIG.planner, 16, recheck_capacity=1024)
-
-    def run(config=roomy, previous=scene["map"], **kw):
+    def run(config=CONFIG, previous=scene["map"], **kw):
         params = dict(radius=RADIUS) | kw
         return replan_batch(
             first.roadmap,
@@ -373,13 +370,12 @@ def test_local_recheck_only_with_the_certified_map_and_parameters(scene):
             **params,
         )
 
-    full = ReplanConfig(CONFIG.planner, 16, recheck_capacity=0)
-    tiny = ReplanConfig(CONFIG.planner, 16, recheck_capacity=1)
     assert np.asarray(run().local_recheck).all()
     # (previous_map also places repair samples: compare like with like.)
+    # The default's 256 slots are too few for this change.
     for out, reference in (
-        (run(previous=scene["far"]), run(full, previous=scene["far"])),
-        (run(tiny), run(full)),
+        (run(previous=scene["far"]), run(FULL, previous=scene["far"])),
+        (run(DEFAULT), run(FULL)),
     ):
         assert not np.asarray(out.local_recheck).any()
         _same_roadmaps(out.roadmap, reference.roadmap)
@@ -390,8 +386,7 @@ def test_local_recheck_only_with_the_certified_map_and_parameters(scene):
     assert not np.asarray(run(previous=mixed).local_recheck).any()
     with pytest.raises(ValueError, match="recheck_capacity"):
         ReplanConfig(CONFIG.planner, recheck_capacity=-1)
-    # The default: off for small batches, N * K / 8 slots from 8 problems.
-    assert CONFIG.recheck_slots(LOCAL_RECHECK_BATCH - 1) == 0
-    assert CONFIG.recheck_slots(LOCAL_RECHECK_BATCH) == 256 * 8 // 8
-    assert roomy.recheck_slots(1) == 1024
-    assert not np.asarray(run(CONFIG).local_recheck).any()
+    # The default: off for the smallest batches, else N * K / 8 slots.
+    assert DEFAULT.recheck_slots(LOCAL_RECHECK_BATCH - 1) == 0
+    assert DEFAULT.recheck_slots(LOCAL_RECHECK_BATCH) == 256 * 8 // 8
+    assert CONFIG.recheck_slots(1) == 1024
