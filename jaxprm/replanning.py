@@ -681,10 +681,14 @@ def _check_roadmap(rm, config: ReplanConfig, lead: tuple):
         "cost": (n,),
         "parent": (n,),
         "source": (),
+        "radius": (),
+        "mu": (),
+        "map_key": (2,),
     }
+    optional = ("cost", "parent", "source", "radius", "mu", "map_key")
     for name, shape in shapes.items():
         value = getattr(rm, name)
-        if value is None and name in ("cost", "parent", "source"):
+        if value is None and name in optional:
             continue
         if np.shape(value) != lead + shape:
             raise ValueError(
@@ -695,6 +699,8 @@ def _check_roadmap(rm, config: ReplanConfig, lead: tuple):
         rm.source is None
     ):
         raise ValueError("roadmap.cost, parent and source go together")
+    if len({rm.radius is None, rm.mu is None, rm.map_key is None}) > 1:
+        raise ValueError("roadmap.radius, mu and map_key go together")
 
 
 def _prepare(

@@ -37,6 +37,20 @@ def one(tree, i):
     return jax.tree.map(lambda x: x[i], tree)
 
 
+def replan_room(roadmaps, new_map, keys, config=CONFIG, previous=None, **kw):
+    """replan_batch of the room problem for B roadmaps (radius RADIUS)."""
+    return replan_batch(
+        roadmaps,
+        new_map,
+        [START] * B,
+        [GOAL] * B,
+        keys,
+        config,
+        previous_maps=previous,
+        **(dict(radius=RADIUS) | kw),
+    )
+
+
 @pytest.fixture(scope="module")
 def scene():
     """A room with a half wall, plans on it, and the room with a new block
@@ -64,15 +78,8 @@ def scene():
 @pytest.fixture(scope="module")
 def replanned(scene):
     keys = jax.random.split(jax.random.key(1), B)
-    return replan_batch(
-        scene["first"].roadmap,
-        scene["new"],
-        [START] * B,
-        [GOAL] * B,
-        keys,
-        CONFIG,
-        previous_maps=scene["map"],
-        radius=RADIUS,
+    return replan_room(
+        scene["first"].roadmap, scene["new"], keys, previous=scene["map"]
     )
 
 
@@ -310,16 +317,8 @@ def test_local_recheck_equals_full_recheck(scene):
     slots = np.asarray(np.isfinite(first.roadmap.weight)).sum(axis=(1, 2))
 
     def run(new_map, config):
-        return replan_batch(
-            first.roadmap,
-            new_map,
-            [START] * B,
-            [GOAL] * B,
-            keys,
-            config,
-            previous_maps=scene["map"],
-            radius=RADIUS,
-            mu=0.5,
+        return replan_room(
+            first.roadmap, new_map, keys, config, scene["map"], mu=0.5
         )
 
     # In this small room the block in the gap changes the distance field
@@ -357,18 +356,8 @@ def test_local_recheck_only_with_the_certified_map_and_parameters(scene):
     first = scene["first"]
     keys = jax.random.split(jax.random.key(6), B)
 
-    def run(config=CONFIG, previous=scene["map"], **kw):
-        params = dict(radius=RADIUS) | kw
-        return replan_batch(
-            first.roadmap,
-            scene["new"],
-            [START] * B,
-            [GOAL] * B,
-            keys,
-            config,
-            previous_maps=previous,
-            **params,
-        )
+    def run(config=CONFIG, previous=scene["map"], roadmaps=first.roadmap, **kw):
+        return replan_room(roadmaps, scene["new"], keys, config, previous, **kw)
 
     assert np.asarray(run().local_recheck).all()
     # (previous_map also places repair samples: compare like with like.)
@@ -386,6 +375,11 @@ def test_local_recheck_only_with_the_certified_map_and_parameters(scene):
     assert not np.asarray(run(previous=mixed).local_recheck).any()
     with pytest.raises(ValueError, match="recheck_capacity"):
         ReplanConfig(CONFIG.planner, recheck_capacity=-1)
+    rm = first.roadmap
+    with pytest.raises(ValueError, match="map_key has shape"):
+        run(roadmaps=rm._replace(map_key=rm.map_key[:, :1]))
+    with pytest.raises(ValueError, match="radius, mu and map_key go together"):
+        run(roadmaps=rm._replace(mu=None))
     # The default: off for the smallest batches, else N * K / 8 slots.
     assert DEFAULT.recheck_slots(LOCAL_RECHECK_BATCH - 1) == 0
     assert DEFAULT.recheck_slots(LOCAL_RECHECK_BATCH) == 256 * 8 // 8
