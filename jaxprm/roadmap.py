@@ -578,20 +578,12 @@ def edge_weights(grid_map: GridMap, xy, nbr, length, mu) -> jax.Array:
       [N, K] float32 (absent slots get phi = 1; mask them yourself).
     """
     n, k = nbr.shape
-    xy_pad = jnp.concatenate([xy, jnp.zeros((1, 2), xy.dtype)])
-    phi_node = jnp.concatenate(
-        [_phi(grid_map, xy), jnp.ones((1,), jnp.float32)]
-    )
-    phi = _mean3(
-        jnp.broadcast_to(phi_node[:n, None], (n, k)),
-        _phi(grid_map, 0.5 * (xy[:, None, :] + xy_pad[nbr])),
-        phi_node[nbr],
-    )
-    return length * (1.0 + mu * phi)
+    rows = jnp.broadcast_to(jnp.arange(n, dtype=jnp.int32)[:, None], (n, k))
+    return slot_weights(grid_map, xy, rows, nbr, length, mu)
 
 
 def slot_weights(grid_map: GridMap, xy, rows, nbr, length, mu) -> jax.Array:
-    """`edge_weights` of chosen slots, with the same arithmetic.
+    """Eq. 2's clearance-weighted lengths of chosen slots (`edge_weights`).
 
     Args:
       xy: [N, 2] node positions, metres.
