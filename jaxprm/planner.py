@@ -784,7 +784,6 @@ def _add_direct_edge(grid_map, xy, nbr, weight, ok, params, config):
         active=ok[None],
     )
     length = roadmap.segment_length(xy[0], xy[1])
-    phi = roadmap.clearance_potential(grid_map, xy[0], xy[1])
     row = nbr[0]
     empty = row == n
     slot = jnp.where(jnp.any(empty), jnp.argmax(empty), k - 1)
@@ -793,7 +792,9 @@ def _add_direct_edge(grid_map, xy, nbr, weight, ok, params, config):
         & ~jnp.any(row == 1)
         & (length > 1e-3 * grid_map.resolution)
     )
-    new_weight = length * (1.0 + params.mu * phi)
+    new_weight = roadmap.slot_weights(
+        grid_map, xy, jnp.int32(0), jnp.int32(1), length, params.mu
+    )
     nbr = nbr.at[0, slot].set(jnp.where(add, 1, row[slot]))
     weight = weight.at[0, slot].set(jnp.where(add, new_weight, weight[0, slot]))
     return nbr, weight

@@ -187,11 +187,6 @@ class _Params(NamedTuple):
     weights: object
 
 
-def _edge_weights(grid_map, a, b, length, mu):
-    """Eq. 2's clearance-weighted length, as `roadmap.edge_weights` has it."""
-    return length * (1.0 + mu * roadmap.clearance_potential(grid_map, a, b))
-
-
 def _change_table(previous_map, grid_map):
     """Summed-area table of the blocks where the distance field changed.
 
@@ -520,7 +515,7 @@ def _replan_one(
     cand, cand_dist = roadmap._dense_rows(xy, valid, rows_c, c)
     a = jnp.broadcast_to(xy[rows_c][:, None, :], cand.shape + (2,))
     b = xy[jnp.minimum(cand, n - 1)]
-    length = jnp.sqrt(jnp.sum((b - a) ** 2, axis=-1))
+    length = roadmap.segment_length(a, b)
     present = (
         (cand < n) & (rows < n)[:, None] & (length > 1e-3 * grid_map.resolution)
     )
@@ -535,7 +530,9 @@ def _replan_one(
         **certify,
     )
     ok = row_check.free.reshape(cand.shape)
-    cand_w = jnp.where(ok, _edge_weights(grid_map, a, b, length, p.mu), jnp.inf)
+    row_index = jnp.broadcast_to(rows_c[:, None], cand.shape)
+    cand_w = roadmap.slot_weights(grid_map, xy, row_index, cand, length, p.mu)
+    cand_w = jnp.where(ok, cand_w, jnp.inf)
     if astar:
         k_rows = roadmap.dynamic_k(h, h[0], p.k, cfg.k_rule)[rows_c]
         score_weight = p.score_weight

@@ -479,18 +479,6 @@ def select_neighbors(
     return jnp.where(keep, nbr, n).astype(jnp.int32), pick.astype(jnp.int32)
 
 
-def clearance_potential(grid_map: GridMap, a: jax.Array, b: jax.Array):
-    """Mean of phi = res / max(d, res) at an edge's ends and midpoint.
-
-    Args:
-      a: [..., 2], b: [..., 2] world metres.
-
-    Returns:
-      [...] dimensionless potential in (0, 1]; 1 next to obstacles.
-    """
-    return _mean3(*(_phi(grid_map, p) for p in (a, 0.5 * (a + b), b)))
-
-
 def _phi(grid_map: GridMap, xy: jax.Array) -> jax.Array:
     res = grid_map.resolution
     return res / jnp.maximum(sdf_at(grid_map, xy), res)
@@ -565,8 +553,9 @@ def certify_table(
 def edge_weights(grid_map: GridMap, xy, nbr, length, mu) -> jax.Array:
     """Eq. 2's clearance-weighted lengths length * (1 + mu * phi) of a table.
 
-    phi is `clearance_potential`'s mean of the ends and the midpoint (at
-    the nodes once, at the midpoints per edge).
+    phi = res / max(d, res), d the distance field, is averaged over the two
+    ends and the midpoint (at the nodes once, at the midpoints per edge):
+    dimensionless, in (0, 1], 1 next to obstacles.
 
     Args:
       xy: [N, 2] node positions, metres.

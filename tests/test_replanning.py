@@ -323,8 +323,10 @@ def test_local_recheck_equals_full_recheck(scene):
 
     # In this small room the block in the gap changes the distance field
     # over a fifth of the map; the corner block far less.
+    firsts = []
     for new_map, share in ((scene["new"], 0.9), (scene["far"], 0.25)):
         local, full = run(new_map, CONFIG), run(new_map, FULL)
+        firsts.append(local)
         assert np.asarray(local.local_recheck).all()
         assert not np.asarray(full.local_recheck).any()
         rechecked = np.asarray(local.rechecked_edges)
@@ -341,6 +343,25 @@ def test_local_recheck_equals_full_recheck(scene):
                 np.asarray(getattr(local.plan, name)),
                 np.asarray(getattr(full.plan, name)),
             ), name
+    # A second replan, from a roadmap with repaired rows, on the map with
+    # both blocks: its kept edges (repair edges among them) still match.
+    both = GridMap.from_occupancy(scene["new_occ"] | scene["far_occ"], 0.5)
+    after = firsts[0]  # on scene["new"], with repair nodes placed
+    assert (np.asarray(after.repaired_nodes) > 0).all()
+    # Its weights, repair edges included, are what a full pass computes.
+    again = replan_room(
+        after.roadmap, scene["new"], keys, FULL, scene["new"], mu=0.5
+    )
+    assert np.array_equal(
+        np.asarray(again.roadmap.weight)[np.isfinite(after.roadmap.weight)],
+        np.asarray(after.roadmap.weight)[np.isfinite(after.roadmap.weight)],
+    )
+    local, full = (
+        replan_room(after.roadmap, both, keys, config, scene["new"], mu=0.5)
+        for config in (CONFIG, FULL)
+    )
+    assert np.asarray(local.local_recheck).all()
+    _same_roadmaps(local.roadmap, full.roadmap)
     # On an unchanged map nothing is re-checked and nothing changes.
     same = run(scene["map"], CONFIG)
     assert np.asarray(same.local_recheck).all()
