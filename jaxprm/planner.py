@@ -42,6 +42,10 @@ SMOOTHERS = ("gradient", "bspline", "none")
 NEIGHBOR_SEARCHES = ("auto", "dense", "grid")
 # Below this many nodes the dense N x N neighbour search is the faster one.
 DENSE_LIMIT = 4096
+# Problems vmapped together by default (PlannerConfig.batch_chunk): at
+# N = 1000 chunks of 32 ran 6-22% faster per plan than the whole batch of
+# 64-1024 (2-core CPU, see README "Performance").
+DEFAULT_BATCH_CHUNK = 32
 # Start and goal closer than this many cells count as equal (invalid goal).
 MIN_SEPARATION_CELLS = 1e-3
 
@@ -133,6 +137,11 @@ class PlannerConfig:
         `smoothing.DEFAULT_LEARNING_RATE`); compared by identity, so reuse
         one object to avoid recompiles.
       keep_roadmap: return the roadmap in the result.
+      batch_chunk: the most problems vmapped together (default 32). A
+        larger batch runs as a loop over chunks of equal size inside the
+        one compiled call: results are the same bits, the working set
+        fits the CPU caches (faster per plan) and peak memory is that of
+        one chunk. None: the whole batch at once.
     """
 
     n_nodes: int = 1000
@@ -158,6 +167,7 @@ class PlannerConfig:
     smoothing_steps: int = 200
     optimizer: Any = None
     keep_roadmap: bool = False
+    batch_chunk: int | None = DEFAULT_BATCH_CHUNK
 
     def __post_init__(self):
         check_config(self)
@@ -271,6 +281,12 @@ def check_config(config: PlannerConfig) -> None:
         not _is_int(config.max_sweeps) or config.max_sweeps < 1
     ):
         raise ValueError(f"max_sweeps={config.max_sweeps!r} must be >= 1")
+    if config.batch_chunk is not None and (
+        not _is_int(config.batch_chunk) or config.batch_chunk < 1
+    ):
+        raise ValueError(
+            f"batch_chunk={config.batch_chunk!r} must be None or an int >= 1"
+        )
     if not (
         isinstance(config.edge_buffer, int | float)
         and 0.0 < config.edge_buffer <= 1.0
@@ -911,10 +927,25 @@ def _finish_plan(
 
 
 def _plan_vmapped(keys, grid_maps, starts, goals, params, config, map_axis):
-    return jax.vmap(
-        lambda k, m, s, g, p: _plan_one(k, m, s, g, p, config),
-        in_axes=(0, map_axis, 0, 0, 0),
-    )(keys, grid_maps, starts, goals, params)
+    """vmap of `_plan_one`, `config.batch_chunk` problems at a time."""
+    one = lambda k, m, s, g, p: _plan_one(k, m, s, g, p, config)  # noqa
+
+    if map_axis is None:
+
+        def run(batch):
+            keys, starts, goals, params = batch
+            return jax.vmap(one, in_axes=(0, None, 0, 0, 0))(
+                keys, grid_maps, starts, goals, params
+            )
+
+        batch = (keys, starts, goals, params)
+    else:
+
+        def run(batch):
+            return jax.vmap(one, in_axes=(0, map_axis, 0, 0, 0))(*batch)
+
+        batch = (keys, grid_maps, starts, goals, params)
+    return sharding.map_in_chunks(run, batch, config.batch_chunk)
 
 
 _plan_jit = jax.jit(_plan_vmapped, static_argnames=("config", "map_axis"))

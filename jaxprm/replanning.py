@@ -12,8 +12,9 @@ has moved on), `replan` reuses it instead of planning from scratch:
    map the roadmap was certified on (checked by `maps.map_fingerprint`),
    only the edges whose certificate or weight reads a cell where the
    distance field changed are re-certified and re-weighed (at most
-   `recheck_capacity` slots per roadmap; more, in any roadmap of the batch,
-   and every edge is). The other edges read only unchanged cells, so their
+   `recheck_capacity` slots per roadmap; more, in any roadmap of the batch
+   (of its chunk of `PlannerConfig.batch_chunk` problems), and every edge
+   is). The other edges read only unchanged cells, so their
    old verdicts and weights are the ones a full pass would compute: the
    result is the same, bit for bit (unless an exact-stage buffer overflows,
    which is flagged either way);
@@ -59,7 +60,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import roadmap, search
+from . import roadmap, search, sharding
 from .collision import certify_segments, collision_field, points_free
 from .maps import GridMap, map_fingerprint
 from .planner import (
@@ -82,7 +83,7 @@ _FREED_BLOCK = 8
 _FREED_TRIES = 4
 # Side, in cells, of the blocks in which distance-field changes are counted.
 _CHANGE_BLOCK = 4
-# The vmap axis of a batch of replans (a batch-wide choice of re-check).
+# The vmap axis of a chunk of replans (a chunk-wide choice of re-check).
 _BATCH_AXIS = "replan_batch"
 # Smallest batch that re-checks locally by default (`ReplanConfig`): the
 # map comparison and fingerprints are paid once per call, the savings per
@@ -457,7 +458,7 @@ def _replan_one(
             & (p.mu == rm.mu)
         )
         fits = same & (n_near <= capacity)
-        # One choice for the whole batch: a cond inside vmap would run both.
+        # One choice for the whole chunk: a cond inside vmap would run both.
         use_local = jax.lax.pmin(fits.astype(jnp.int32), _BATCH_AXIS) > 0
 
         def local_check():
@@ -633,13 +634,27 @@ def _replan_vmapped(
 ):
     map_axis, prev_axis = axes
     capacity = config.recheck_slots(keys.shape[0])
-    return jax.vmap(
-        lambda key, rm, m, pm, s, g, p: _replan_one(
-            key, rm, m, pm, s, g, p, config, capacity
-        ),
-        in_axes=(0, 0, map_axis, prev_axis, 0, 0, 0),
-        axis_name=_BATCH_AXIS,
-    )(keys, roadmaps, grid_maps, previous_maps, starts, goals, params)
+    args = (keys, roadmaps, grid_maps, previous_maps, starts, goals, params)
+    in_axes = (0, 0, map_axis, prev_axis, 0, 0, 0)
+    split = [i for i, axis in enumerate(in_axes) if axis is not None]
+
+    def run(batch):
+        full = list(args)
+        for i, x in zip(split, batch, strict=True):
+            full[i] = x
+        return jax.vmap(
+            lambda key, rm, m, pm, s, g, p: _replan_one(
+                key, rm, m, pm, s, g, p, config, capacity
+            ),
+            in_axes=in_axes,
+            axis_name=_BATCH_AXIS,
+        )(*full)
+
+    # The local or full re-check is then chosen chunk by chunk (the same
+    # bits either way).
+    return sharding.map_in_chunks(
+        run, tuple(args[i] for i in split), config.planner.batch_chunk
+    )
 
 
 _replan_jit = jax.jit(_replan_vmapped, static_argnames=("config", "axes"))

@@ -2,8 +2,10 @@
 
 Under `jax.vmap` every array of one plan gains the batch axis, and all of
 them are live at once, so the peak memory of `plan_batch` grows with
-B x (the largest per-problem arrays). `estimate_plan_bytes` adds up those
-arrays from the static sizes alone (nothing is traced or allocated):
+the problems vmapped together (at most `PlannerConfig.batch_chunk`; a
+larger batch runs chunk after chunk) x (the largest per-problem arrays),
+plus the returned arrays of the whole batch. `estimate_plan_bytes` adds up
+those arrays from the static sizes alone (nothing is traced or allocated):
 
 * neighbour search: the N x N distance matrix (small N), the blocked
   search's N x M slots, or the grid hash's 9 * cell_capacity reads per node
@@ -13,18 +15,21 @@ arrays from the static sizes alone (nothing is traced or allocated):
 * the N x K edge tables of the roadmap and the relaxation;
 * map-sized fields (occupancy, distance field, collision field), once per
   distinct map;
-* smoothing, B x M x steps.
+* smoothing, M x steps per problem;
+* the results (paths, metrics, the roadmap if kept) of all B problems.
 
 The sum is doubled for XLA's temporaries and copies, so it errs high: it
 is a guard against configurations that cannot run (N = 10^7 nodes in a
 batch of 1024 asks for 250,000 GiB), not a precise prediction. On the
-reference problem (N = 1000, k = 10, B = 256, warehouse map) it estimates
-about 3.7 GiB. `check_plan_memory` compares the estimate with the available
-memory (the accelerator's free memory from `Device.memory_stats()`, else
-the host's MemAvailable from /proc/meminfo and the cgroup limit) and
-raises `ResourceError` when it does not fit; where nothing can be measured
-it does not check. `plan_batch` and `plan` call `check_batch_memory` at the
-end of their host-side validation, before tracing.
+reference problem (N = 1000, k = 10, warehouse map) it estimates about
+0.54 GiB for any batch from 32 to a few thousand problems (3.7 GiB for a
+batch of 256 vmapped at once, `batch_chunk=None`). `check_plan_memory`
+compares the estimate with the available memory (the accelerator's free
+memory from `Device.memory_stats()`, else the host's MemAvailable from
+/proc/meminfo and the cgroup limit) and raises `ResourceError` when it
+does not fit; where nothing can be measured it does not check.
+`plan_batch` and `plan` call `check_batch_memory` at the end of their
+host-side validation, before tracing.
 
     estimate = estimate_plan_bytes(config, batch=256, map_shape=(550, 897))
     check_plan_memory(config, 256, (550, 897))  # may raise ResourceError
@@ -36,6 +41,8 @@ import math
 from pathlib import Path
 
 import jax
+
+from . import sharding
 
 # Safety factor for XLA temporaries, copies and fragmentation.
 SAFETY_FACTOR = 2.0
@@ -107,9 +114,17 @@ def estimate_plan_bytes(
         m = config.num_waypoints
         smooth = m * config.smoothing_steps * 2 * word + 64 * m * 2 * word
     per_problem = search + candidates + certify + edges + nodes + paths + smooth
+    # The returned arrays of every problem of the batch.
+    outputs = (2 * p + 2 * max(p, config.num_waypoints) + 32) * word
+    if config.keep_roadmap:
+        outputs += (6 * n + 2 * n * k) * word
+    live = sharding.chunk_layout(batch, config.batch_chunk)[1]
     h, w = map_shape
     maps = n_maps * h * w * _MAP_CELL_BYTES
-    total = SAFETY_FACTOR * (batch * per_problem + maps) + FIXED_BYTES
+    total = (
+        SAFETY_FACTOR * (live * per_problem + batch * outputs + maps)
+        + FIXED_BYTES
+    )
     return int(total)
 
 

@@ -102,6 +102,46 @@ def unpad_batch(tree, batch: int):
     return jax.tree.map(lambda x: x[:batch], tree)
 
 
+def chunk_layout(batch: int, chunk: int | None) -> tuple[int, int]:
+    """(chunks, problems per chunk) of a batch run `chunk` at a time.
+
+    ceil(batch / chunk) chunks of equal size, at most `chunk` each, so the
+    padding is under one problem per chunk; (1, batch) when the batch fits
+    in one chunk or `chunk` is None.
+    """
+    if chunk is None or batch <= chunk:
+        return 1, batch
+    n_chunks = -(-batch // chunk)
+    return n_chunks, -(-batch // n_chunks)
+
+
+def map_in_chunks(fn, batched, chunk: int | None):
+    """`fn(batched)`, computed `chunk` problems at a time.
+
+    `fn` maps a pytree whose leaves share a leading batch axis B to a
+    pytree of the same kind. For B above `chunk` the batch is padded by
+    repeating its last problem to `chunk_layout`'s chunks, `fn` runs on one
+    chunk after another inside a `lax.map`, and the padding is dropped: the
+    live arrays are those of one chunk (plus the outputs), and a chunk of
+    a few dozen problems stays in the CPU caches where the whole batch
+    would not. Each problem's result must depend only on its own inputs
+    (true of the planner), so it is the same as in one call of `fn`.
+    """
+    batch = jax.tree.leaves(batched)[0].shape[0]
+    n_chunks, size = chunk_layout(batch, chunk)
+    if n_chunks == 1:
+        return fn(batched)
+    padded = pad_batch(batched, batch, n_chunks * size)
+    stacked = jax.tree.map(
+        lambda x: x.reshape((n_chunks, size) + x.shape[1:]), padded
+    )
+    out = jax.lax.map(fn, stacked)
+    flat = jax.tree.map(
+        lambda x: x.reshape((n_chunks * size,) + x.shape[2:]), out
+    )
+    return unpad_batch(flat, batch)
+
+
 @functools.cache
 def sharded_batch_function(fn, mesh: Mesh, map_axis, static: tuple):
     """jit(shard_map(fn)) over the batch axis of `mesh`.

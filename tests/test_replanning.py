@@ -1,6 +1,8 @@
 """Replanning on changed maps: oracle-checked paths, blocked edges, warm
 starts against Dijkstra, batching and input validation."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -405,3 +407,30 @@ def test_local_recheck_only_with_the_certified_map_and_parameters(scene):
     assert DEFAULT.recheck_slots(LOCAL_RECHECK_BATCH - 1) == 0
     assert DEFAULT.recheck_slots(LOCAL_RECHECK_BATCH) == 256 * 8 // 8
     assert CONFIG.recheck_slots(1) == 1024
+
+
+def test_chunked_replan_equals_one_vmap(scene, replanned):
+    """Two chunks of two problems give the whole batch's bits; the local
+    or full re-check is chosen chunk by chunk."""
+    chunked = dataclasses.replace(
+        CONFIG, planner=dataclasses.replace(CONFIG.planner, batch_chunk=2)
+    )
+    first = scene["first"].roadmap
+    keys = jax.random.split(jax.random.key(1), B)
+    out = replan_room(first, scene["new"], keys, chunked, scene["map"])
+    leaves = jax.tree.leaves(replanned)
+    assert len(leaves) == len(jax.tree.leaves(out))
+    for u, v in zip(leaves, jax.tree.leaves(out), strict=True):
+        np.testing.assert_array_equal(u, v)
+    # The last roadmap was certified on another map: its chunk re-checks
+    # every edge, the other chunk only those near the change.
+    mixed = [scene["map"]] * (B - 1) + [scene["far"]]
+    out = replan_room(first, scene["new"], keys, chunked, mixed)
+    whole = replan_room(first, scene["new"], keys, CONFIG, mixed)
+    assert np.asarray(out.local_recheck).tolist() == [True, True, False, False]
+    assert not np.asarray(whole.local_recheck).any()
+    _same_roadmaps(out.roadmap, whole.roadmap)
+    for u, v in zip(
+        jax.tree.leaves(out.plan), jax.tree.leaves(whole.plan), strict=True
+    ):
+        np.testing.assert_array_equal(u, v)

@@ -14,10 +14,10 @@ WAREHOUSE = (550, 897)
 
 
 def test_reference_problem_fits_a_24_gib_machine():
-    config = PlannerConfig(n_nodes=1000, k_max=10)
+    config = PlannerConfig(n_nodes=1000, k_max=10, batch_chunk=None)
     estimate = resources.estimate_plan_bytes(config, 256, WAREHOUSE)
-    # Measured peak RSS, batch 128, this configuration: 1.2 GB; estimate
-    # 1.9 GiB. Conservative, but well inside 24 GiB.
+    # Measured peak RSS, batch 128 vmapped at once, this configuration:
+    # 1.2 GB; estimate 1.9 GiB. Conservative, but well inside 24 GiB.
     assert 1 * GIB < estimate < 8 * GIB
     assert (
         resources.check_plan_memory(config, 256, WAREHOUSE, available=24 * GIB)
@@ -53,6 +53,23 @@ def test_estimate_grows_with_every_size():
         dict(n_nodes=20_000, neighbor_search="grid"),
     ):
         assert est(PlannerConfig(**{**base, **change}), 16, (100, 100)) > ref
+
+
+def test_a_chunked_batch_holds_one_chunk():
+    est = resources.estimate_plan_bytes
+    whole = PlannerConfig(n_nodes=1000, k_max=10, batch_chunk=None)
+    chunked = PlannerConfig(n_nodes=1000, k_max=10, batch_chunk=32)
+    # Up to one chunk nothing changes; beyond it only the results grow.
+    assert est(chunked, 32, WAREHOUSE) == est(whole, 32, WAREHOUSE)
+    assert est(whole, 33, WAREHOUSE) > est(chunked, 33, WAREHOUSE)
+    # 64 and 96 problems both run in chunks of 32.
+    grown = est(chunked, 96, WAREHOUSE) - est(chunked, 64, WAREHOUSE)
+    per_result = grown / 32
+    assert 0 < per_result < 64 << 10
+    assert est(whole, 100_000, WAREHOUSE) > 1000 * GIB
+    assert est(chunked, 100_000, WAREHOUSE) < 2 * GIB
+    kept = PlannerConfig(n_nodes=1000, k_max=10, keep_roadmap=True)
+    assert est(kept, 100_000, WAREHOUSE) > est(chunked, 100_000, WAREHOUSE)
 
 
 def test_plan_batch_refuses_before_tracing():

@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxprm import GridMap, sharding, smoothing
+from jaxprm import GridMap, PlannerConfig, plan_batch, sharding, smoothing
 from jaxprm.sweep import KEY_COLUMN, RUN_COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -98,6 +98,57 @@ def test_padding_repeats_the_last_problem_and_is_dropped():
     assert sharding.padded_size(5, 4) == 8
     assert sharding.padded_size(8, 4) == 8
     assert sharding.padded_size(1, 3) == 3
+
+
+def test_chunk_layout_and_map_in_chunks():
+    assert sharding.chunk_layout(5, None) == (1, 5)
+    assert sharding.chunk_layout(32, 32) == (1, 32)
+    assert sharding.chunk_layout(64, 32) == (2, 32)
+    assert sharding.chunk_layout(33, 32) == (2, 17)  # one padding problem
+    assert sharding.chunk_layout(100, 1) == (100, 1)
+    x = np.arange(33 * 3, dtype=np.float32).reshape(33, 3)
+    seen = []
+
+    def fn(tree):
+        a, b = tree
+        seen.append(a.shape[0])
+        return {"sum": a.sum(axis=1) + b, "double": 2 * a}
+
+    out = jax.jit(lambda t: sharding.map_in_chunks(fn, t, 32))((x, x[:, 0]))
+    assert seen == [17]
+    np.testing.assert_array_equal(out["sum"], x.sum(axis=1) + x[:, 0])
+    np.testing.assert_array_equal(out["double"], 2 * x)
+
+
+def test_chunked_batch_equals_one_vmap():
+    # 7 problems, one map each, 3 at a time: 3 chunks of 3 (two padding
+    # problems), every result field (the kept roadmap too) bit for bit.
+    occ = np.zeros((24, 24), bool)
+    occ[12, :17] = True
+    maps = [GridMap.from_occupancy(occ), GridMap.from_occupancy(occ[::-1])]
+    maps = maps * 3 + maps[1:]
+    b = 7
+    rng = np.random.default_rng(3)
+    starts = np.array([2.0, 2.0]) + rng.uniform(0, 2, (b, 2))
+    goals = np.array([21.0, 21.0]) - rng.uniform(0, 2, (b, 2))
+    keys = jax.random.split(jax.random.key(5), b)
+    radius = rng.uniform(0.1, 0.4, b)
+    out = {}
+    for chunk in (None, 3):
+        config = PlannerConfig(
+            n_nodes=64, k_max=6, method="prm", smoothing="none",
+            keep_roadmap=True, batch_chunk=chunk,
+        )  # fmt: skip
+        out[chunk] = jax.device_get(
+            plan_batch(maps, starts, goals, keys, config, radius=radius)
+        )
+    whole, chunked = out[None], out[3]
+    assert whole.success.sum() >= 4, whole.success
+    leaves = jax.tree.leaves(whole)
+    assert len(leaves) == len(jax.tree.leaves(chunked))
+    for u, v in zip(leaves, jax.tree.leaves(chunked), strict=True):
+        assert np.asarray(u).shape == np.asarray(v).shape
+        np.testing.assert_array_equal(u, v)
 
 
 def test_mesh_arguments():
