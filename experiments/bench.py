@@ -8,7 +8,7 @@ Usage (from the repository root, in the project's virtualenv)::
 One run measures, side by side on one machine, the paper's reference
 problem (warehouse map, N = 1000 nodes, k = 10, robot radius 0.5 m):
 
-* jaxprm A*-PRM and PRM (`plan_batch`) at batch sizes 1, 16, 64, 256
+* jaxprm A*-PRM and PRM (`plan_batch`) at batch sizes 1, 16, 64, 256, 1024
   (--quick: 1, 16, 64): the first call (compile + run) timed apart, then the
   median of >= 3 further calls (fresh keys each, `block_until_ready`),
   amortised per plan;
@@ -1318,7 +1318,7 @@ def main(argv=None) -> None:
     common = dict(map=map_path, jax_cache=args.jax_cache)
     base_common = dict(common, problem=str(problem_npz))
     n_base, seeds_all = N_NODES, SEEDS
-    batches = [1, 16, 64] if quick else [1, 16, 64, 256]
+    batches = [1, 16, 64] if quick else [1, 16, 64, 256, 1024]
     scale_n = [1000, 10_000] if quick else [1000, 3000, 10_000, 100_000]
     min_seconds = 1.0 if quick else 3.0
     if args.smoke:
