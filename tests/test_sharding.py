@@ -18,10 +18,11 @@ from jaxprm.sweep import KEY_COLUMN, RUN_COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# Runs in a fresh interpreter with 4 emulated CPU devices: plans 7 problems
-# (not a multiple of 4) on one device and sharded over four, with one
-# replicated map and with a list of maps (split with the batch), and
-# compares every result field bit for bit.
+# Runs in a fresh interpreter with 4 emulated CPU devices: plans 7 smoothed
+# problems (not a multiple of 4) on one device (in 4 chunks of 2) and sharded
+# over four (2 problems each, one chunk), with one replicated map and with a
+# list of maps (split with the batch), and compares every result field bit
+# for bit.
 SHARDED_SCRIPT = textwrap.dedent(
     """
     import jax, numpy as np
@@ -32,7 +33,7 @@ SHARDED_SCRIPT = textwrap.dedent(
     occ[12, :17] = True
     one_map = GridMap.from_occupancy(occ)
     other = GridMap.from_occupancy(np.flipud(occ))
-    cfg = PlannerConfig(n_nodes=64, k_max=6, method="prm")  # smoothed
+    cfg = PlannerConfig(n_nodes=64, k_max=6, method="prm", batch_chunk=2)
     b = 7
     rng = np.random.default_rng(3)
     starts = np.array([2.0, 2.0]) + rng.uniform(0, 2, (b, 2))
