@@ -83,6 +83,36 @@ def as_mesh(mesh) -> Mesh:
     )
 
 
+def use_cpu_devices(count: int) -> None:
+    """Makes JAX's CPU backend offer `count` devices to shard batches over.
+
+    XLA runs one computation mostly on one core, so on a multi-core CPU a
+    batch sharded over several host devices (the default mesh of
+    `plan_batch` is every device) runs on several cores. The count can only
+    be set before JAX starts its backends (before the first JAX operation
+    of the process); `jaxprm sweep --cpu-devices N` calls this first.
+
+    Raises:
+      ValueError: for a count below 1, or when JAX has already started
+        with another number of CPU devices.
+    """
+    if (
+        not isinstance(count, int | np.integer)
+        or isinstance(count, bool)
+        or count < 1
+    ):
+        raise ValueError(f"CPU device count {count!r} must be an int >= 1")
+    try:
+        jax.config.update("jax_num_cpu_devices", int(count))
+    except RuntimeError:
+        have = len(jax.devices("cpu"))
+        if have != count:
+            raise ValueError(
+                f"cannot use {count} CPU devices: JAX has already started "
+                f"with {have}; set the count before the first JAX operation"
+            ) from None
+
+
 def padded_size(batch: int, n_devices: int) -> int:
     """The smallest multiple of `n_devices` that is >= `batch`."""
     return -(-batch // n_devices) * n_devices

@@ -50,7 +50,8 @@ timed, and `compile_s` is the first call's time minus the second's.
 
 Devices and processes. Each chunk is sharded over the process's devices
 (`plan_batch(..., mesh=...)`; default all of them), which changes no
-result. With several processes (`jaxprm sweep --distributed`, which calls
+result; `--cpu-devices N` makes N host CPU devices of a CPU's cores.
+With several processes (`jaxprm sweep --distributed`, which calls
 `jax.distributed.initialize`), process i of n plans the rows at positions
 i, i + n, i + 2n, ... of every static configuration and writes them to its
 own folder `DIR/process-i-of-n/` (its own results file, lock and paths);
@@ -1199,6 +1200,13 @@ def _add_sweep_args(p: argparse.ArgumentParser) -> None:
     )
     a("--no-progress", action="store_true", help="no progress bar")
     a(
+        "--cpu-devices",
+        type=int,
+        metavar="N",
+        help="shard each chunk over N host CPU devices, one core each "
+        "(default: JAX's, 1 unless XLA_FLAGS sets it); same rows",
+    )
+    a(
         "--distributed",
         action="store_true",
         help="one of several processes: jax.distributed.initialize(), then "
@@ -1324,6 +1332,8 @@ def init_distributed(
 
 def _sweep_handler(args: argparse.Namespace) -> int:
     try:
+        if getattr(args, "cpu_devices", None) is not None:
+            sharding.use_cpu_devices(args.cpu_devices)
         spec = spec_from_args(args)
         index, count = 0, 1
         if getattr(args, "distributed", False):

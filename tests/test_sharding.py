@@ -152,6 +152,36 @@ def test_chunked_batch_equals_one_vmap():
         np.testing.assert_array_equal(u, v)
 
 
+def test_use_cpu_devices(capsys):
+    # In a fresh interpreter the count is set before JAX starts.
+    script = (
+        "import jax, jaxprm; jaxprm.sharding.use_cpu_devices(3); "
+        "print(len(jax.devices()))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", script],
+        env=_env(XLA_FLAGS=""),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert out.stdout.split() == ["3"]
+    # Here JAX has started: its own count is accepted, another is refused.
+    have = len(jax.devices("cpu"))
+    sharding.use_cpu_devices(have)
+    with pytest.raises(ValueError, match="already started with"):
+        sharding.use_cpu_devices(have + 1)
+    for bad in (0, -2, 1.5, True, "2"):
+        with pytest.raises(ValueError, match="must be an int >= 1"):
+            sharding.use_cpu_devices(bad)
+    from jaxprm.cli import main
+
+    rc = main(["sweep", "--cpu-devices", "0", "--out", "unused"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "CPU device count 0" in err[0]
+
+
 def test_mesh_arguments():
     mesh = sharding.as_mesh(None)
     assert mesh.axis_names == (sharding.BATCH_AXIS,)
