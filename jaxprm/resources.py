@@ -69,7 +69,11 @@ def _gib(n: float) -> str:
 
 
 def estimate_plan_bytes(
-    config, batch: int, map_shape: tuple[int, int], n_maps: int = 1
+    config,
+    batch: int,
+    map_shape: tuple[int, int],
+    n_maps: int = 1,
+    devices: int = 1,
 ) -> int:
     """Estimated peak bytes of one `plan_batch` call (host side, static).
 
@@ -79,6 +83,8 @@ def estimate_plan_bytes(
       map_shape: (H, W) of the (padded) maps.
       n_maps: distinct maps held on the device (1 for a shared map, B for
         a stacked batch).
+      devices: devices sharing this memory, each running its share of the
+        batch at the same time (host CPU devices share the host's).
 
     Returns:
       A conservative estimate in bytes.
@@ -118,7 +124,8 @@ def estimate_plan_bytes(
     outputs = (2 * p + 2 * max(p, config.num_waypoints) + 32) * word
     if config.keep_roadmap:
         outputs += (6 * n + 2 * n * k) * word
-    live = sharding.chunk_layout(batch, config.batch_chunk)[1]
+    share = -(-batch // devices)
+    live = devices * sharding.chunk_layout(share, config.batch_chunk)[1]
     h, w = map_shape
     maps = n_maps * h * w * _MAP_CELL_BYTES
     total = (
@@ -183,6 +190,7 @@ def check_plan_memory(
     map_shape: tuple[int, int],
     n_maps: int = 1,
     *,
+    devices: int = 1,
     available: int | None = None,
 ) -> int:
     """Raises `ResourceError` if a plan's estimated memory does not fit.
@@ -192,6 +200,7 @@ def check_plan_memory(
       batch: B, the number of problems.
       map_shape: (H, W) of the maps.
       n_maps: distinct maps on the device (1 shared, or B stacked).
+      devices: devices sharing the memory (see `estimate_plan_bytes`).
       available: bytes available (default: `available_bytes()`); no check
         when unknown.
 
@@ -201,7 +210,7 @@ def check_plan_memory(
     Raises:
       ResourceError: with the estimate and the available memory.
     """
-    estimate = estimate_plan_bytes(config, batch, map_shape, n_maps)
+    estimate = estimate_plan_bytes(config, batch, map_shape, n_maps, devices)
     if available is None:
         available = available_bytes()
     if available is not None and estimate > available:
@@ -223,4 +232,8 @@ def check_batch_memory(config, batch: int, grid_map) -> int:
       ResourceError: with the estimate and the available memory.
     """
     n_maps = math.prod(grid_map.batch_shape)  # 1 for a shared map
-    return check_plan_memory(config, batch, grid_map.shape, n_maps)
+    # Host CPU devices (the default mesh takes them all) share the memory.
+    devices = len(jax.local_devices()) if jax.default_backend() == "cpu" else 1
+    return check_plan_memory(
+        config, batch, grid_map.shape, n_maps, devices=min(devices, batch)
+    )

@@ -70,6 +70,12 @@ def test_a_chunked_batch_holds_one_chunk():
     assert est(chunked, 100_000, WAREHOUSE) < 2 * GIB
     kept = PlannerConfig(n_nodes=1000, k_max=10, keep_roadmap=True)
     assert est(kept, 100_000, WAREHOUSE) > est(chunked, 100_000, WAREHOUSE)
+    # Four devices sharing the memory each hold a chunk at once.
+    four = est(chunked, 256, WAREHOUSE, devices=4)
+    assert four == est(whole, 128, WAREHOUSE) + (
+        est(chunked, 256, WAREHOUSE) - est(chunked, 128, WAREHOUSE)
+    )
+    assert est(chunked, 8, WAREHOUSE, devices=4) == est(whole, 8, WAREHOUSE)
 
 
 def test_plan_batch_refuses_before_tracing():
