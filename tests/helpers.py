@@ -28,6 +28,23 @@ def walled_goal_map(h=30, w=30):
     return GridMap.from_occupancy(occ, 1.0), occ
 
 
+def seven_problems():
+    """Two 24 x 24 maps (a wall and its mirror image) and 7 problems on
+    them: (maps, starts [7, 2], goals [7, 2], keys [7], radius [7])."""
+    import jax
+
+    occ = np.zeros((24, 24), bool)
+    occ[12, :17] = True
+    maps = (GridMap.from_occupancy(occ), GridMap.from_occupancy(occ[::-1]))
+    b = 7
+    rng = np.random.default_rng(3)
+    starts = np.array([2.0, 2.0]) + rng.uniform(0, 2, (b, 2))
+    goals = np.array([21.0, 21.0]) - rng.uniform(0, 2, (b, 2))
+    keys = jax.random.split(jax.random.key(5), b)
+    radius = rng.uniform(0.1, 0.4, b)
+    return maps, starts, goals, keys, radius
+
+
 def random_block_map(rng, h=40, w=50, n_blocks=12, res=1.0):
     occ = np.zeros((h, w), bool)
     for _ in range(n_blocks):

@@ -12,6 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import seven_problems
 
 from jaxprm import GridMap, PlannerConfig, plan_batch, sharding, smoothing
 from jaxprm.sweep import KEY_COLUMN, RUN_COLUMNS
@@ -26,20 +27,13 @@ ROOT = Path(__file__).resolve().parents[1]
 SHARDED_SCRIPT = textwrap.dedent(
     """
     import jax, numpy as np
-    from jaxprm import GridMap, PlannerConfig, plan_batch
+    from helpers import seven_problems
+    from jaxprm import PlannerConfig, plan_batch
 
     assert len(jax.devices()) == 4, jax.devices()
-    occ = np.zeros((24, 24), bool)
-    occ[12, :17] = True
-    one_map = GridMap.from_occupancy(occ)
-    other = GridMap.from_occupancy(np.flipud(occ))
+    (one_map, other), starts, goals, keys, radius = seven_problems()
+    b = len(starts)
     cfg = PlannerConfig(n_nodes=64, k_max=6, method="prm", batch_chunk=2)
-    b = 7
-    rng = np.random.default_rng(3)
-    starts = np.array([2.0, 2.0]) + rng.uniform(0, 2, (b, 2))
-    goals = np.array([21.0, 21.0]) - rng.uniform(0, 2, (b, 2))
-    keys = jax.random.split(jax.random.key(5), b)
-    radius = rng.uniform(0.1, 0.4, b)
 
     def same(a, b):
         fields = []
@@ -73,20 +67,27 @@ def _env(**extra):
     env = dict(os.environ)
     env.pop("XLA_FLAGS", None)
     env.update(extra)
-    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    paths = [str(ROOT), str(ROOT / "tests"), env.get("PYTHONPATH", "")]
+    env["PYTHONPATH"] = os.pathsep.join(paths)
     return env
 
 
-def test_sharded_batch_equals_single_device():
+def _run_script(script: str, xla_flags: str) -> str:
+    """stdout of `script` in a fresh interpreter (which must succeed)."""
     out = subprocess.run(
-        [sys.executable, "-c", SHARDED_SCRIPT],
-        env=_env(XLA_FLAGS="--xla_force_host_platform_device_count=4"),
+        [sys.executable, "-c", script],
+        env=_env(XLA_FLAGS=xla_flags),
         capture_output=True,
         text=True,
         timeout=600,
     )
     assert out.returncode == 0, out.stderr[-3000:]
-    assert "identical" in out.stdout
+    return out.stdout
+
+
+def test_sharded_batch_equals_single_device():
+    flags = "--xla_force_host_platform_device_count=4"
+    assert "identical" in _run_script(SHARDED_SCRIPT, flags)
 
 
 def test_padding_repeats_the_last_problem_and_is_dropped():
@@ -124,16 +125,8 @@ def test_chunk_layout_and_map_in_chunks():
 def test_chunked_batch_equals_one_vmap():
     # 7 problems, one map each, 3 at a time: 3 chunks of 3 (two padding
     # problems), every result field (the kept roadmap too) bit for bit.
-    occ = np.zeros((24, 24), bool)
-    occ[12, :17] = True
-    maps = [GridMap.from_occupancy(occ), GridMap.from_occupancy(occ[::-1])]
-    maps = maps * 3 + maps[1:]
-    b = 7
-    rng = np.random.default_rng(3)
-    starts = np.array([2.0, 2.0]) + rng.uniform(0, 2, (b, 2))
-    goals = np.array([21.0, 21.0]) - rng.uniform(0, 2, (b, 2))
-    keys = jax.random.split(jax.random.key(5), b)
-    radius = rng.uniform(0.1, 0.4, b)
+    pair, starts, goals, keys, radius = seven_problems()
+    maps = list(pair) * 3 + [pair[1]]
     out = {}
     for chunk in (None, 3):
         config = PlannerConfig(
@@ -158,15 +151,7 @@ def test_use_cpu_devices(capsys):
         "import jax, jaxprm; jaxprm.sharding.use_cpu_devices(3); "
         "print(len(jax.devices()))"
     )
-    out = subprocess.run(
-        [sys.executable, "-c", script],
-        env=_env(XLA_FLAGS=""),
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert out.returncode == 0, out.stderr[-3000:]
-    assert out.stdout.split() == ["3"]
+    assert _run_script(script, "").split() == ["3"]
     # Here JAX has started: its own count is accepted, another is refused.
     have = len(jax.devices("cpu"))
     sharding.use_cpu_devices(have)
