@@ -13,7 +13,7 @@ and compares the plans and the roadmaps' common fields.
 
     python experiments/ab_compare.py BASE_COMMIT [--batch 64]
         [--calls 21] [--smoothing none] [--nodes 1000] [--replan]
-        [--recheck CAPACITY]
+        [--recheck CAPACITY] [--chunk C]
 """
 
 from __future__ import annotations
@@ -51,12 +51,21 @@ def import_base(commit: str, into: Path):
     return importlib.import_module("jaxprm_base")
 
 
+def chunk_option(pkg, args) -> dict:
+    """The working tree's batch_chunk from --chunk (0: None), if given."""
+    if args.chunk is None or pkg is not jaxprm:
+        return {}
+    return {"batch_chunk": args.chunk or None}
+
+
 def planner_for(pkg, args):
     """A function of a call number: plan_batch of fresh keys with `pkg`."""
     map_path = ROOT / "maps/warehouse.yaml"
     grid_map = pkg.load_map(map_path)
     start, goal = pkg.reference_problem(map_path)
-    config = pkg.PlannerConfig(n_nodes=args.nodes, smoothing=args.smoothing)
+    config = pkg.PlannerConfig(
+        n_nodes=args.nodes, smoothing=args.smoothing, **chunk_option(pkg, args)
+    )
     starts = np.tile(start, (args.batch, 1))
     goals = np.tile(goal, (args.batch, 1))
 
@@ -75,7 +84,10 @@ def replanner_for(pkg, args):
     grid_map = pkg.load_map(map_path)
     start, goal = pkg.reference_problem(map_path)
     config = pkg.PlannerConfig(
-        n_nodes=args.nodes, smoothing=args.smoothing, keep_roadmap=True
+        n_nodes=args.nodes,
+        smoothing=args.smoothing,
+        keep_roadmap=True,
+        **chunk_option(pkg, args),
     )
     replan_config = pkg.ReplanConfig(config, repair_nodes=32)
     if args.recheck is not None and pkg is jaxprm:
@@ -136,6 +148,13 @@ def main() -> None:
         default=None,
         help="recheck_capacity of the working tree's replans (default: its "
         "default)",
+    )
+    parser.add_argument(
+        "--chunk",
+        type=int,
+        default=None,
+        help="batch_chunk of the working tree's PlannerConfig (0: None, one "
+        "vmap; default: its default)",
     )
     args = parser.parse_args()
     make = replanner_for if args.replan else planner_for

@@ -53,6 +53,7 @@ traced.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import NamedTuple
 
@@ -486,8 +487,13 @@ def _replan_one(
     recycle = (~valid | (degree == 0)) & (idx >= 2)
     if r_count > 0:
         slots = search._compact(recycle, r_count, n)
-        points, placed = _repair_points(
-            key, grid_map, previous_map, old_xy, old_nbr, blocked, r_count
+        # One problem at a time: vmapped, XLA fuses the sample arithmetic
+        # differently per batch shape and the points' bits would follow.
+        repair_points = sharding.one_problem_at_a_time(
+            functools.partial(_repair_points, count=r_count)
+        )
+        points, placed = repair_points(
+            key, grid_map, previous_map, old_xy, old_nbr, blocked
         )
         placed = placed & (slots < n)
         slots = jnp.where(placed, slots, n)

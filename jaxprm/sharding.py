@@ -7,9 +7,10 @@ map is replicated (or split with the batch when there is one map per
 problem). A batch that is not a multiple of the device count is padded by
 repeating its last problem; the padding is dropped from the results. Each
 problem's result depends only on its own inputs and is bit-identical to
-the unsharded run: the smoothing stage, whose float32 arithmetic XLA would
-otherwise fuse differently per batch size, runs one problem at a time
-(`one_problem_at_a_time`).
+the unsharded run: the smoothing stage and a replan's repair samples, whose
+float32 arithmetic XLA would otherwise fuse differently per batch size,
+run one problem at a time (`one_problem_at_a_time`). A batch above a chunk
+size runs chunk after chunk (`map_in_chunks`), with the same bits.
 
 Several processes (`jax.distributed.initialize`) each shard their own
 problems over their local devices; see `jaxprm.sweep` for how a sweep

@@ -409,27 +409,42 @@ def test_local_recheck_only_with_the_certified_map_and_parameters(scene):
     assert CONFIG.recheck_slots(1) == 1024
 
 
-def test_chunked_replan_equals_one_vmap(scene, replanned):
-    """Two chunks of two problems give the whole batch's bits; the local
-    or full re-check is chosen chunk by chunk."""
-    chunked = dataclasses.replace(
-        CONFIG, planner=dataclasses.replace(CONFIG.planner, batch_chunk=2)
-    )
-    first = scene["first"].roadmap
-    keys = jax.random.split(jax.random.key(1), B)
-    out = replan_room(first, scene["new"], keys, chunked, scene["map"])
-    leaves = jax.tree.leaves(replanned)
-    assert len(leaves) == len(jax.tree.leaves(out))
-    for u, v in zip(leaves, jax.tree.leaves(out), strict=True):
-        np.testing.assert_array_equal(u, v)
+def test_chunked_replan_equals_one_vmap(scene):
+    """256 replans in chunks of 32 give the bits of one vmap of all 256,
+    repair samples included; the local or full re-check is chosen chunk by
+    chunk."""
+    big = 256
+    ends = ([START] * big, [GOAL] * big)
+    keys = jax.random.split(jax.random.key(7), big)
+    first = plan_batch(scene["map"], *ends, keys, CONFIG.planner, radius=RADIUS)
     # The last roadmap was certified on another map: its chunk re-checks
-    # every edge, the other chunk only those near the change.
-    mixed = [scene["map"]] * (B - 1) + [scene["far"]]
-    out = replan_room(first, scene["new"], keys, chunked, mixed)
-    whole = replan_room(first, scene["new"], keys, CONFIG, mixed)
-    assert np.asarray(out.local_recheck).tolist() == [True, True, False, False]
+    # every edge, the other chunks only those near the change.
+    mixed = [scene["map"]] * (big - 1) + [scene["far"]]
+    whole_config = dataclasses.replace(
+        CONFIG, planner=dataclasses.replace(CONFIG.planner, batch_chunk=None)
+    )
+    keys = jax.random.split(jax.random.key(8), big)
+    out, whole = (
+        replan_batch(
+            first.roadmap,
+            scene["new"],
+            *ends,
+            keys,
+            config,
+            previous_maps=mixed,
+            radius=RADIUS,
+        )  # fmt: skip
+        for config in (CONFIG, whole_config)
+    )
+    assert CONFIG.planner.batch_chunk == 32
+    local = np.asarray(out.local_recheck)
+    assert local[:-32].all() and not local[-32:].any()
     assert not np.asarray(whole.local_recheck).any()
-    _same_roadmaps(out.roadmap, whole.roadmap)
+    assert np.asarray(out.repaired_nodes).all()
+    for name in ("blocked_edges", "repaired_nodes", "warm_started", "sweeps"):
+        np.testing.assert_array_equal(
+            getattr(out, name), getattr(whole, name), err_msg=name
+        )
     for u, v in zip(
         jax.tree.leaves(out.plan), jax.tree.leaves(whole.plan), strict=True
     ):
