@@ -157,6 +157,9 @@ def map_in_chunks(fn, batched, chunk: int | None):
     a few dozen problems stays in the CPU caches where the whole batch
     would not. Each problem's result must depend only on its own inputs
     (true of the planner), so it is the same as in one call of `fn`.
+    Unlike `lax.map(..., batch_size=)`, which vmaps the remainder apart (a
+    second copy of the program to compile), the chunks are of one size,
+    and `fn` does its own vmap (the replanner names its axis).
     """
     batch = jax.tree.leaves(batched)[0].shape[0]
     n_chunks, size = chunk_layout(batch, chunk)
