@@ -928,24 +928,12 @@ def _finish_plan(
 
 def _plan_vmapped(keys, grid_maps, starts, goals, params, config, map_axis):
     """vmap of `_plan_one`, `config.batch_chunk` problems at a time."""
-    one = lambda k, m, s, g, p: _plan_one(k, m, s, g, p, config)  # noqa
-
-    if map_axis is None:
-
-        def run(batch):
-            keys, starts, goals, params = batch
-            return jax.vmap(one, in_axes=(0, None, 0, 0, 0))(
-                keys, grid_maps, starts, goals, params
-            )
-
-        batch = (keys, starts, goals, params)
-    else:
-
-        def run(batch):
-            return jax.vmap(one, in_axes=(0, map_axis, 0, 0, 0))(*batch)
-
-        batch = (keys, grid_maps, starts, goals, params)
-    return sharding.map_in_chunks(run, batch, config.batch_chunk)
+    return sharding.vmap_in_chunks(
+        lambda k, m, s, g, p: _plan_one(k, m, s, g, p, config),
+        (keys, grid_maps, starts, goals, params),
+        (0, map_axis, 0, 0, 0),
+        config.batch_chunk,
+    )
 
 
 _plan_jit = jax.jit(_plan_vmapped, static_argnames=("config", "map_axis"))

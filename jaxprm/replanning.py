@@ -640,26 +640,16 @@ def _replan_vmapped(
 ):
     map_axis, prev_axis = axes
     capacity = config.recheck_slots(keys.shape[0])
-    args = (keys, roadmaps, grid_maps, previous_maps, starts, goals, params)
-    in_axes = (0, 0, map_axis, prev_axis, 0, 0, 0)
-    split = [i for i, axis in enumerate(in_axes) if axis is not None]
-
-    def run(batch):
-        full = list(args)
-        for i, x in zip(split, batch, strict=True):
-            full[i] = x
-        return jax.vmap(
-            lambda key, rm, m, pm, s, g, p: _replan_one(
-                key, rm, m, pm, s, g, p, config, capacity
-            ),
-            in_axes=in_axes,
-            axis_name=_BATCH_AXIS,
-        )(*full)
-
-    # The local or full re-check is then chosen chunk by chunk (the same
-    # bits either way).
-    return sharding.map_in_chunks(
-        run, tuple(args[i] for i in split), config.planner.batch_chunk
+    # The local or full re-check is chosen chunk by chunk (the same bits
+    # either way).
+    return sharding.vmap_in_chunks(
+        lambda key, rm, m, pm, s, g, p: _replan_one(
+            key, rm, m, pm, s, g, p, config, capacity
+        ),
+        (keys, roadmaps, grid_maps, previous_maps, starts, goals, params),
+        (0, 0, map_axis, prev_axis, 0, 0, 0),
+        config.planner.batch_chunk,
+        axis_name=_BATCH_AXIS,
     )
 
 

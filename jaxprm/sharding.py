@@ -176,6 +176,21 @@ def map_in_chunks(fn, batched, chunk: int | None):
     return unpad_batch(flat, batch)
 
 
+def vmap_in_chunks(fn, args, in_axes, chunk: int | None, axis_name=None):
+    """`jax.vmap(fn, in_axes, axis_name=axis_name)(*args)`, `chunk`
+    problems at a time (`map_in_chunks`): the arguments with axis 0 are
+    split into chunks, those with axis None are shared by every chunk."""
+    split = [i for i, axis in enumerate(in_axes) if axis is not None]
+
+    def run(batch):
+        full = list(args)
+        for i, x in zip(split, batch, strict=True):
+            full[i] = x
+        return jax.vmap(fn, in_axes=in_axes, axis_name=axis_name)(*full)
+
+    return map_in_chunks(run, tuple(args[i] for i in split), chunk)
+
+
 @functools.cache
 def sharded_batch_function(fn, mesh: Mesh, map_axis, static: tuple):
     """jit(shard_map(fn)) over the batch axis of `mesh`.
