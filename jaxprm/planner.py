@@ -43,7 +43,7 @@ NEIGHBOR_SEARCHES = ("auto", "dense", "grid")
 # Below this many nodes the dense N x N neighbour search is the faster one.
 DENSE_LIMIT = 4096
 # Problems vmapped together by default (PlannerConfig.batch_chunk): at
-# N = 1000 chunks of 32 ran 6-22% faster per plan than the whole batch of
+# N = 1000 chunks of 32 ran 5-27% faster per plan than the whole batch of
 # 64-1024 (2-core CPU, see README "Performance").
 DEFAULT_BATCH_CHUNK = 32
 # Start and goal closer than this many cells count as equal (invalid goal).
