@@ -56,6 +56,11 @@ _EXACT_CHUNK = 512
 # few of them reach the exact stage, and a chunk costs dense_samples lookups
 # per segment whether its segments need them or not.
 PATH_EXACT_CHUNK = 16
+# Points of the probe of a segment's untraced middle part. A probe point in
+# an occupied cell refutes the segment before the exact stage; nine points
+# keep about half as many segments out of it as five did, for four cheap
+# lookups per segment.
+_PROBES = 17
 
 
 class SegmentCheck(NamedTuple):
@@ -350,7 +355,7 @@ def certify_segments(
     hi = jnp.maximum(length - t[1], lo)
     # A probe of the middle part refutes segments that cross an occupied
     # cell, so they take no buffer space.
-    probe_t = lo[:, None] + (hi - lo)[:, None] * _fractions(5)[None]
+    probe_t = lo[:, None] + (hi - lo)[:, None] * _fractions(_PROBES)[None]
     hits = _occupied_at(
         grid_map,
         jnp.round(v[0][:, None] + dir_v[:, None] * probe_t).astype(jnp.int32),

@@ -67,13 +67,41 @@ def test_segments_never_accept_collisions(seed, radius):
         assert free.sum() >= 0.8 * truth.sum()
 
 
-@pytest.mark.parametrize("buffer_size", [300, 30])
+@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("radius", [0.0, 0.6])
+@pytest.mark.parametrize("trace_steps", [0, 8])
+def test_segments_clear_by_a_margin_are_free(seed, radius, trace_steps):
+    """Completeness: with room in the buffer, a segment whose clearance
+    exceeds the radius by the certificate's own slack is free, so neither
+    the probe nor the tracing rejects what the exact stage would accept
+    (without tracing, every segment meets the probe and the exact stage).
+
+    The slack: half a sample spacing (32 samples) and 2.2 cells, the most
+    the distance-field bound can fall below the true distance.
+    """
+    occ, m = make_map(seed, h=60, w=80, density=0.01)
+    oracle = ObstacleOracle(occ, RES, ORIGIN)
+    rng = np.random.default_rng(200 + seed)
+    a = rng.uniform([1, -2], [41, 28], size=(1500, 2)).astype(np.float32)
+    b = (a + rng.normal(size=a.shape) * 3).astype(np.float32)
+    check = jax.jit(
+        certify_segments, static_argnames=("buffer_size", "trace_steps")
+    )(m, a, b, radius, buffer_size=1500, trace_steps=trace_steps)
+    free = np.asarray(check.free)
+    length = np.linalg.norm(b - a, axis=1)
+    slack = 0.5 * length / 31 + 2.2 * RES
+    clear = oracle.segment_distances(a, b) > radius + slack
+    assert clear.sum() > 100  # the property is exercised
+    assert free[clear].all()
+
+
+@pytest.mark.parametrize("buffer_size", [600, 30])
 def test_exact_chunk_changes_no_result(buffer_size):
     """Chunking of the exact stage is bookkeeping: the same bits for every
-    chunk size, with the buffer roomy (300) or overflowing (30)."""
+    chunk size, with the buffer roomy (600) or overflowing (30)."""
     occ, m = make_map(4)
     rng = np.random.default_rng(4)
-    a = rng.uniform([0, -3], [22, 14], size=(300, 2)).astype(np.float32)
+    a = rng.uniform([0, -3], [22, 14], size=(600, 2)).astype(np.float32)
     b = (a + rng.normal(size=a.shape) * 3).astype(np.float32)
     run = jax.jit(
         certify_segments,
