@@ -53,7 +53,6 @@ traced.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from typing import NamedTuple
 
@@ -282,35 +281,84 @@ def _recheck_edges(
     return weight.reshape(n, k), check.overflow
 
 
-def _repair_points(key, grid_map, previous_map, xy, old_nbr, blocked, count):
-    """`count` repair samples near blocked edges and freed cells.
+def _freed_blocks(previous_map, grid_map):
+    """Cells and blocks where an obstacle of the previous map vanished.
 
     Returns:
-      (points [R, 2], placed [R] bool): placed is False where there was no
+      (cells [H, W] bool, blocks [HB * WB] bool, row-major blocks of
+      _FREED_BLOCK^2 cells, True where any of their cells was freed).
+    """
+    side = _FREED_BLOCK
+    h, w = grid_map.shape
+    hb, wb = -(-h // side), -(-w // side)
+    cells = previous_map.occupancy & ~grid_map.occupancy
+    padded = jnp.pad(cells, ((0, hb * side - h), (0, wb * side - w)))
+    blocks = padded.reshape(hb, side, wb, side).any(axis=(1, 3))
+    return cells, blocks.reshape(-1)
+
+
+def _nth_true(rank, n):
+    """Index of the n-th (from 0) True of a mask, from its inclusive prefix
+    count `rank` (ints; n < rank[-1])."""
+    return jnp.searchsorted(rank, n, side="right").astype(jnp.int32)
+
+
+def _repair_seeds(key, blocked, freed_blocks, count):
+    """`count` seeds drawn uniformly, with replacement, from the blocked edge
+    slots (row-major, [0, N * K)) and then the freed blocks (N * K + block).
+
+    Integer arithmetic only, so the same bits vmapped or not. Ranks are
+    prefix counts: over rows, then within the picked rows, rather than a
+    compaction of every slot.
+
+    Returns:
+      (seed [R] int32, placed [R] bool): placed is False where there was no
       seed (nothing changed).
     """
-    n, k = old_nbr.shape
-    k_pick, k_along, k_jitter, k_block = jax.random.split(key, 4)
-    # Seeds: blocked edge slots, then freed blocks of the previous map.
-    eligible = [blocked.reshape(-1)]
-    if previous_map is not None:
-        side = _FREED_BLOCK
-        h, w = grid_map.shape
-        hb, wb = -(-h // side), -(-w // side)
-        freed = previous_map.occupancy & ~grid_map.occupancy
-        freed = jnp.pad(freed, ((0, hb * side - h), (0, wb * side - w)))
-        blocks = freed.reshape(hb, side, wb, side).any(axis=(1, 3))
-        eligible.append(blocks.reshape(-1))
-    eligible = jnp.concatenate(eligible)
-    # Seeds drawn uniformly, with replacement, from the eligible ones.
-    pool = search._compact(eligible, eligible.shape[0], 0)
-    n_seeds = jnp.sum(eligible, dtype=jnp.int32)
-    pick = jax.random.randint(k_pick, (count,), 0, jnp.maximum(n_seeds, 1))
-    seed = pool[pick]
+    n, k = blocked.shape
+    per_row = jnp.sum(blocked, axis=1, dtype=jnp.int32)
+    row_rank = search._cumsum(per_row)
+    n_blocked = row_rank[-1]
+    if freed_blocks is None:
+        n_freed = jnp.int32(0)
+    else:
+        freed_rank = search._cumsum(freed_blocks.astype(jnp.int32))
+        n_freed = freed_rank[-1]
+    n_seeds = n_blocked + n_freed
+    pick = jax.random.randint(key, (count,), 0, jnp.maximum(n_seeds, 1))
+    row = jnp.minimum(_nth_true(row_rank, pick), n - 1)
+    within = pick - (row_rank[row] - per_row[row])
+    # in_row[r, c]: blocked slots of the picked row up to column c.
+    upto = np.arange(k)[:, None] >= np.arange(k)[None, :]  # [K, K]
+    in_row = jnp.sum(blocked[row][:, None, :] & upto[None], axis=2)
+    col = jnp.sum(in_row <= within[:, None], axis=1, dtype=jnp.int32)
+    seed = row * k + jnp.minimum(col, k - 1)
+    if freed_blocks is not None:
+        block = _nth_true(freed_rank, pick - n_blocked)
+        seed = jnp.where(pick < n_blocked, seed, n * k + block)
     placed = jnp.broadcast_to(n_seeds > 0, (count,))
-    e = n * k
+    return seed, placed
 
-    # Around a blocked edge: a point along it, spread by its length.
+
+def _repair_points(keys, grid_map, freed_cells, xy, old_nbr, seed):
+    """Repair samples at the seeds of `_repair_seeds`.
+
+    Around a blocked edge slot: a point along the edge, spread by its
+    length. In a freed block: the first of a few uniform tries that lands
+    in a freed cell.
+
+    Args:
+      keys: (along, jitter, block) PRNG keys.
+      freed_cells: [H, W] bool from `_freed_blocks`, or None.
+      seed: [R] int32.
+
+    Returns:
+      [R, 2] float32 points, metres.
+    """
+    k_along, k_jitter, k_block = keys
+    n, k = old_nbr.shape
+    count = seed.shape[0]
+    e = n * k
     slot = jnp.minimum(seed, e - 1)
     a = xy[slot // k]
     b = xy[jnp.minimum(old_nbr.reshape(-1)[slot], n - 1)]
@@ -319,8 +367,10 @@ def _repair_points(key, grid_map, previous_map, xy, old_nbr, blocked, count):
     spread = jnp.maximum(length, 4.0 * grid_map.resolution)
     jitter = jax.random.normal(k_jitter, (count, 2)) * spread[:, None]
     points = a + t * (b - a) + 0.5 * jitter
-    if previous_map is not None:
-        # In a freed block: a few uniform tries, the first in a freed cell.
+    if freed_cells is not None:
+        side = _FREED_BLOCK
+        h, w = grid_map.shape
+        wb = -(-w // side)
         blk = jnp.maximum(seed - e, 0)
         row0 = (blk // wb) * side
         col0 = (blk % wb) * side
@@ -329,8 +379,7 @@ def _repair_points(key, grid_map, previous_map, xy, old_nbr, blocked, count):
         row = row0[:, None] + u[..., 1]
         ci = jnp.clip(jnp.floor(col).astype(jnp.int32), 0, w - 1)
         ri = jnp.clip(jnp.floor(row).astype(jnp.int32), 0, h - 1)
-        good = (previous_map.occupancy & ~grid_map.occupancy)[ri, ci]
-        first = jnp.argmax(good, axis=1)
+        first = jnp.argmax(freed_cells[ri, ci], axis=1)
         col = jnp.take_along_axis(col, first[:, None], 1)[:, 0]
         row = jnp.take_along_axis(row, first[:, None], 1)[:, 0]
         res = grid_map.resolution
@@ -342,7 +391,7 @@ def _repair_points(key, grid_map, previous_map, xy, old_nbr, blocked, count):
             axis=-1,
         )
         points = jnp.where((seed >= e)[:, None], free_xy, points)
-    return points.astype(jnp.float32), placed
+    return points.astype(jnp.float32)
 
 
 def _warm_start(nbr, weight, old_cost, old_parent, valid, source):
@@ -487,13 +536,16 @@ def _replan_one(
     recycle = (~valid | (degree == 0)) & (idx >= 2)
     if r_count > 0:
         slots = search._compact(recycle, r_count, n)
+        k_pick, *k_points = jax.random.split(key, 4)
+        if previous_map is None:
+            freed_cells = freed_blocks = None
+        else:
+            freed_cells, freed_blocks = _freed_blocks(previous_map, grid_map)
+        seed, placed = _repair_seeds(k_pick, blocked, freed_blocks, r_count)
         # One problem at a time: vmapped, XLA fuses the sample arithmetic
         # differently per batch shape and the points' bits would follow.
-        repair_points = sharding.one_problem_at_a_time(
-            functools.partial(_repair_points, count=r_count)
-        )
-        points, placed = repair_points(
-            key, grid_map, previous_map, old_xy, old_nbr, blocked
+        points = sharding.one_problem_at_a_time(_repair_points)(
+            tuple(k_points), grid_map, freed_cells, old_xy, old_nbr, seed
         )
         placed = placed & (slots < n)
         slots = jnp.where(placed, slots, n)
