@@ -75,7 +75,8 @@ _STATUS_TEXT = {
     Status.NOT_CONVERGED: "the relaxation hit max_sweeps before converging",
     Status.NONFINITE: "a non-finite value reached the result",
     Status.EDGE_BUFFER_OVERFLOW: "some edges did not fit the exact-check "
-    "buffer and were rejected (raise edge_buffer)",
+    "or candidate-pair buffer and were rejected (raise edge_buffer or "
+    "pair_buffer)",
     Status.PATH_OVERFLOW: "the path has more nodes than path_capacity",
     Status.SMOOTHING_FALLBACK: "the smoothed path could not be certified; "
     "the shortcut path is returned",
@@ -125,6 +126,12 @@ class PlannerConfig:
       trace_steps, dense_samples, edge_buffer, window: the segment
         certificate (sphere-tracing steps per end, exact samples, exact-stage
         capacity as a fraction of edge slots, exact window half-width).
+      pair_buffer: with select="free", the distinct candidate pairs
+        certified, as a fraction of the N * C candidate slots (default
+        0.65). A pair both nodes list is certified once and its verdict
+        serves both slots; the shipped maps have at most 0.54 distinct
+        pairs per slot. Pairs beyond it are rejected and flagged
+        EDGE_BUFFER_OVERFLOW; 1.0 never overflows.
       lazy_rounds: search-and-check rounds of "lazy-prm" (Bohlin and
         Kavraki's Lazy PRM: roadmap without edge checks, certify the found
         path, drop colliding edges, search again).
@@ -160,6 +167,7 @@ class PlannerConfig:
     trace_steps: int = 8
     dense_samples: int = 32
     edge_buffer: float = 0.25
+    pair_buffer: float = 0.65
     window: int = 1
     lazy_rounds: int = 256
     smoothing: str = "gradient"
@@ -287,13 +295,14 @@ def check_config(config: PlannerConfig) -> None:
         raise ValueError(
             f"batch_chunk={config.batch_chunk!r} must be None or an int >= 1"
         )
-    if not (
-        isinstance(config.edge_buffer, int | float)
-        and 0.0 < config.edge_buffer <= 1.0
-    ):
-        raise ValueError(
-            f"edge_buffer={config.edge_buffer!r} must be in (0, 1]"
-        )
+    for name in ("edge_buffer", "pair_buffer"):
+        value = getattr(config, name)
+        if not (
+            isinstance(value, int | float)
+            and not isinstance(value, bool)
+            and 0.0 < value <= 1.0
+        ):
+            raise ValueError(f"{name}={value!r} must be in (0, 1]")
 
 
 class PlanParams(NamedTuple):
@@ -623,6 +632,12 @@ def _buffer_size(config: PlannerConfig, n_slots: int) -> int:
     return max(1, int(math.ceil(config.edge_buffer * n_slots)))
 
 
+def pair_capacity(config: PlannerConfig) -> int:
+    """Distinct candidate pairs certified per roadmap (select="free")."""
+    slots = config.n_nodes * config.candidates
+    return max(1, int(math.ceil(config.pair_buffer * slots)))
+
+
 def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
     """Plans one problem; every argument but config is traced."""
     n = config.n_nodes
@@ -699,6 +714,7 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
             cand,
             params.radius,
             buffer_size=_buffer_size(config, n * c),
+            pair_capacity=pair_capacity(config),
             **certify,
         )
         free_dist = jnp.where(cand_free, cand_dist, jnp.inf)

@@ -105,7 +105,8 @@ def estimate_plan_bytes(
     if config.method == "lazy-prm":
         segments = config.path_capacity
     elif config.select == "free":
-        segments = n * c
+        segments = min(n * c, math.ceil(config.pair_buffer * n * c))
+        candidates += n * c * c  # the mirror test of the pairs
     else:
         segments = n * k
     buffer = max(1, math.ceil(config.edge_buffer * segments))

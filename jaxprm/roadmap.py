@@ -505,6 +505,23 @@ def table_segments(xy: jax.Array, nbr: jax.Array):
     return a, b, segment_length(a, b)
 
 
+def mirror_slots(nbr: jax.Array):
+    """Where a neighbour table lists a pair from both ends.
+
+    Args:
+      nbr: [N, K] int32 neighbour table, sentinel N.
+
+    Returns:
+      (mutual [N, K] bool: node nbr[i, s] lists i too;
+      back [N, K] int32: the column where it does, 0 where not mutual).
+    """
+    n, k = nbr.shape
+    nbr_pad = jnp.concatenate([nbr, jnp.full((1, k), n, nbr.dtype)])
+    match = nbr_pad[nbr] == jnp.arange(n, dtype=nbr.dtype)[:, None, None]
+    mutual = jnp.any(match, axis=-1) & (nbr < n)
+    return mutual, jnp.argmax(match, axis=-1).astype(jnp.int32)
+
+
 def certify_table(
     grid_map: GridMap,
     xy: jax.Array,
@@ -516,6 +533,7 @@ def certify_table(
     buffer_size: int,
     window: int,
     field: CollisionField | None = None,
+    pair_capacity: int | None = None,
 ):
     """Certifies every neighbour-table edge (`collision.certify_segments`).
 
@@ -524,30 +542,58 @@ def certify_table(
       nbr: [N, K] int32 neighbour table, sentinel N.
       field: optional `collision.collision_field(grid_map, window)`; built
         here when not given (once per call: pass it to reuse it).
+      pair_capacity: optional static P. A pair that both of its nodes list
+        is then certified once, from its lower-index end, and both slots
+        get that verdict: the first P such distinct pairs (row-major) are
+        checked, the rest are not free and set the overflow flag. None:
+        every slot is checked from its own row.
 
     Returns:
-      (free [N, K] bool, length [N, K] float32 metres, SegmentCheck of the
-      flattened slots). Absent slots and coincident nodes are not free.
+      (free [N, K] bool, length [N, K] float32 metres, SegmentCheck:
+      `buffered` and `overflow` of the check, `free` of the flattened
+      slots). Absent slots and coincident nodes are not free.
     """
     n, k = nbr.shape
+    e = n * k
     a, b, length = table_segments(xy, nbr)
     # Coincident nodes would give zero-weight edges and parent cycles.
     present = (nbr < n).reshape(-1) & (length > 1e-3 * grid_map.resolution)
     if field is None and window <= 2:
         field = collision_field(grid_map, window)
-    check = certify_segments(
-        grid_map,
-        a,
-        b,
-        radius,
+    certify = dict(
         trace_steps=trace_steps,
         dense_samples=dense_samples,
-        buffer_size=buffer_size,
         window=window,
-        active=present,
         field=field,
     )
-    return check.free.reshape(n, k), length.reshape(n, k), check
+    if pair_capacity is None:
+        check = certify_segments(
+            grid_map, a, b, radius, buffer_size=buffer_size, active=present,
+            **certify,
+        )  # fmt: skip
+        return check.free.reshape(n, k), length.reshape(n, k), check
+    p = max(1, min(pair_capacity, e))
+    mutual, back = mirror_slots(nbr)
+    twin = (mutual & (nbr < jnp.arange(n)[:, None])).reshape(-1)
+    own = present & ~twin
+    slots = _compact(own, p, e)
+    slot_c = jnp.minimum(slots, e - 1)
+    check = certify_segments(
+        grid_map, a[slot_c], b[slot_c], radius,
+        buffer_size=min(buffer_size, p), active=slots < e, **certify,
+    )  # fmt: skip
+    free = jnp.zeros((e,), bool).at[slots].set(check.free, mode="drop")
+    free = free.reshape(n, k)
+    # A twin takes the verdict of its pair's slot in the lower row.
+    twin_free = free[jnp.minimum(nbr, n - 1), back]
+    free = jnp.where(twin.reshape(n, k), twin_free, free)
+    free = free & present.reshape(n, k)
+    overflow = check.overflow | (jnp.sum(own, dtype=jnp.int32) > p)
+    return (
+        free,
+        length.reshape(n, k),
+        check._replace(free=free.reshape(-1), overflow=overflow),
+    )
 
 
 def edge_weights(grid_map: GridMap, xy, nbr, length, mu) -> jax.Array:

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from jaxprm import roadmap
+from jaxprm.maps import GridMap
 
 
 def brute_knn(xy, valid, c):
@@ -153,3 +154,77 @@ def test_count_undirected():
         int(roadmap.count_undirected(jnp.asarray(nbr), jnp.asarray(weight)))
         == 3
     )
+
+
+def _pair_problem(seed):
+    """A random map and the candidate table of random nodes on it."""
+    rng = np.random.default_rng(seed)
+    occ = rng.random((40, 60)) < 0.08
+    grid_map = GridMap.from_occupancy(occ, 0.5)
+    xy = rng.uniform([0, 0], [30, 20], size=(200, 2)).astype(np.float32)
+    valid = jnp.asarray(rng.random(200) > 0.05)
+    cand, _ = roadmap.dense_candidates(jnp.asarray(xy), valid, 12)
+    return occ, grid_map, jnp.asarray(xy), cand
+
+
+_CERTIFY = jax.jit(
+    roadmap.certify_table,
+    static_argnames=(
+        "trace_steps", "dense_samples", "buffer_size", "window",
+        "pair_capacity",
+    ),
+)  # fmt: skip
+_KW = dict(trace_steps=8, dense_samples=32, buffer_size=2400, window=1)
+
+
+def test_mirror_slots_match_brute_force():
+    _, _, _, cand = _pair_problem(0)
+    nbr = np.asarray(cand)
+    mutual, back = (np.asarray(x) for x in roadmap.mirror_slots(cand))
+    n = nbr.shape[0]
+    for i in range(n):
+        for s, j in enumerate(nbr[i]):
+            lists = j < n and i in nbr[j]
+            assert mutual[i, s] == lists
+            if lists:
+                assert nbr[j, back[i, s]] == i
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_paired_certificate_is_each_slots_own(seed):
+    """Certified once per pair, every slot gets the verdict of its own
+    check from the lower-index end: the unpaired check's verdict for that
+    slot, or for its mirror slot."""
+    _, grid_map, xy, cand = _pair_problem(seed)
+    free0, length0, _ = _CERTIFY(grid_map, xy, cand, 0.3, **_KW)
+    free1, length1, check = _CERTIFY(
+        grid_map, xy, cand, 0.3, pair_capacity=2400, **_KW
+    )
+    assert not bool(check.overflow)
+    nbr = np.asarray(cand)
+    free0, free1 = np.asarray(free0), np.asarray(free1)
+    mutual, back = (np.asarray(x) for x in roadmap.mirror_slots(cand))
+    rows = np.arange(nbr.shape[0])[:, None]
+    twin = mutual & (nbr < rows)
+    assert twin.sum() > 500  # most pairs are listed from both ends
+    assert np.array_equal(free1[~twin], free0[~twin])
+    j, c = np.nonzero(twin)
+    assert np.array_equal(free1[j, c], free0[nbr[j, c], back[j, c]])
+    assert np.array_equal(np.asarray(length1), np.asarray(length0))
+
+
+def test_paired_certificate_overflow_is_flagged_and_rejects():
+    occ, grid_map, xy, cand = _pair_problem(1)
+    capacity = 300
+    free, _, check = _CERTIFY(
+        grid_map, xy, cand, 0.3, pair_capacity=capacity, **_KW
+    )
+    assert bool(check.overflow)
+    free = np.asarray(free)
+    nbr = np.asarray(cand)
+    # Only pairs among the first `capacity` distinct ones can be free.
+    mutual, _ = (np.asarray(x) for x in roadmap.mirror_slots(cand))
+    own = (nbr < nbr.shape[0]) & ~(mutual & (nbr < np.arange(200)[:, None]))
+    checked = np.cumsum(own.reshape(-1)).reshape(own.shape) <= capacity
+    assert free[own & ~checked].sum() == 0
+    assert free.sum() > 0
