@@ -653,6 +653,7 @@ def worker_profile(spec: dict) -> dict:
             cand,
             p.radius,
             buffer_size=planner._buffer_size(config, n * c),
+            pair_capacity=planner.pair_capacity(config),
             trace_steps=config.trace_steps,
             dense_samples=config.dense_samples,
             window=config.window,

@@ -115,6 +115,11 @@ def main():
     def knn(grid_map, field, xy, valid):
         return roadmap.dense_candidates(xy, valid, c)
 
+    # The planner's pair dedupe, where the package copy has one.
+    pairs = {}
+    if hasattr(planner, "pair_capacity"):
+        pairs["pair_capacity"] = planner.pair_capacity(config)
+
     def edges(grid_map, field, xy, cand, r):
         free, length, check = roadmap.certify_table(
             grid_map,
@@ -123,6 +128,7 @@ def main():
             r,
             buffer_size=max(1, math.ceil(config.edge_buffer * n * c)),
             field=field,
+            **pairs,
             **certify,
         )
         return free, length, check.buffered, check.overflow
