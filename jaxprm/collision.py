@@ -57,9 +57,9 @@ _EXACT_CHUNK = 512
 # per segment whether its segments need them or not.
 PATH_EXACT_CHUNK = 16
 # Points of the probe of a segment's untraced middle part. A probe point in
-# an occupied cell refutes the segment before the exact stage; nine points
-# keep about half as many segments out of it as five did, for four cheap
-# lookups per segment.
+# an occupied cell refutes the segment before the exact stage; 17 points
+# send 58% fewer of the reference problem's candidate segments to it than
+# 5 did (9 points: 54% fewer), for a dozen one-cell lookups per segment.
 _PROBES = 17
 
 
