@@ -8,6 +8,8 @@ import pytest
 from jaxprm import roadmap
 from jaxprm.maps import GridMap
 
+_DENSE = jax.jit(roadmap.dense_candidates, static_argnums=2)
+
 
 def brute_knn(xy, valid, c):
     d = np.linalg.norm(xy[:, None] - xy[None], axis=-1)
@@ -47,9 +49,7 @@ def test_dense_candidates_equal_argsort(seed):
     rng = np.random.default_rng(seed)
     xy = rng.uniform(0, 100, size=(300, 2)).astype(np.float32)
     valid = rng.random(300) > 0.1
-    idx, dist = roadmap.dense_candidates(
-        jnp.asarray(xy), jnp.asarray(valid), 12
-    )
+    idx, dist = _DENSE(jnp.asarray(xy), jnp.asarray(valid), 12)
     ref_d, ref_i = brute_knn(xy.astype(np.float64), valid, 12)
     v = valid
     np.testing.assert_allclose(np.asarray(dist)[v], ref_d[v], rtol=1e-5)
@@ -80,9 +80,7 @@ def test_grid_candidates_equal_dense_where_exact(seed):
         table=40,
         capacity=24,
     )
-    d_idx, d_dist = roadmap.dense_candidates(
-        jnp.asarray(xy), jnp.asarray(valid), c
-    )
+    d_idx, d_dist = _DENSE(jnp.asarray(xy), jnp.asarray(valid), c)
     exact = np.asarray(exact)
     assert exact[valid].mean() > 0.8
     np.testing.assert_allclose(
@@ -163,7 +161,7 @@ def _pair_problem(seed):
     grid_map = GridMap.from_occupancy(occ, 0.5)
     xy = rng.uniform([0, 0], [30, 20], size=(200, 2)).astype(np.float32)
     valid = jnp.asarray(rng.random(200) > 0.05)
-    cand, _ = roadmap.dense_candidates(jnp.asarray(xy), valid, 12)
+    cand, _ = _DENSE(jnp.asarray(xy), valid, 12)
     return occ, grid_map, jnp.asarray(xy), cand
 
 
