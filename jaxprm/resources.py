@@ -106,7 +106,7 @@ def estimate_plan_bytes(
         segments = config.path_capacity
     elif config.select == "free":
         segments = min(n * c, math.ceil(config.pair_buffer * n * c))
-        candidates += n * c * c  # the mirror test of the pairs
+        candidates += n * c * c * (word + 1)  # the pairs' mirror test
     else:
         segments = n * k
     buffer = max(1, math.ceil(config.edge_buffer * segments))

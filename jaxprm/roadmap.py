@@ -587,7 +587,6 @@ def certify_table(
     # A twin takes the verdict of its pair's slot in the lower row.
     twin_free = free[jnp.minimum(nbr, n - 1), back]
     free = jnp.where(twin.reshape(n, k), twin_free, free)
-    free = free & present.reshape(n, k)
     overflow = check.overflow | (jnp.sum(own, dtype=jnp.int32) > p)
     return (
         free,
@@ -682,12 +681,9 @@ def count_undirected(nbr: jax.Array, weight: jax.Array) -> jax.Array:
     """Number of distinct undirected edges with finite weight."""
     n = nbr.shape[0]
     ok = jnp.isfinite(weight) & (nbr < n)
-    nbr_pad = jnp.concatenate([nbr, jnp.full((1, nbr.shape[1]), n, nbr.dtype)])
-    ok_pad = jnp.concatenate([ok, jnp.zeros((1, nbr.shape[1]), bool)])
-    back = nbr_pad[nbr]  # [N, K, K]: the neighbour's own table
-    mutual = jnp.any(
-        (back == jnp.arange(n)[:, None, None]) & ok_pad[nbr], axis=-1
-    )
+    listed, back = mirror_slots(nbr)
+    # Mutual: the neighbour lists this node too, with a finite weight.
+    mutual = listed & ok[jnp.minimum(nbr, n - 1), back]
     # A mutual pair is listed twice; count it once, from its smaller end.
     dup = ok & mutual & (nbr < jnp.arange(n)[:, None])
     return jnp.sum(ok, dtype=jnp.int32) - jnp.sum(dup, dtype=jnp.int32)
