@@ -12,8 +12,8 @@ it times `replan_batch` after the local change of `experiments/dynamic.py`
 and compares the plans and the roadmaps' common fields.
 
     python experiments/ab_compare.py BASE_COMMIT [--batch 64]
-        [--calls 21] [--smoothing none] [--nodes 1000] [--replan]
-        [--recheck CAPACITY] [--chunk C]
+        [--calls 21] [--smoothing none] [--nodes 1000] [--method astar-prm]
+        [--path-capacity 128] [--replan] [--recheck CAPACITY] [--chunk C]
 """
 
 from __future__ import annotations
@@ -64,7 +64,11 @@ def planner_for(pkg, args):
     grid_map = pkg.load_map(map_path)
     start, goal = pkg.reference_problem(map_path)
     config = pkg.PlannerConfig(
-        n_nodes=args.nodes, smoothing=args.smoothing, **chunk_option(pkg, args)
+        n_nodes=args.nodes,
+        method=args.method,
+        path_capacity=args.path_capacity,
+        smoothing=args.smoothing,
+        **chunk_option(pkg, args),
     )
     starts = np.tile(start, (args.batch, 1))
     goals = np.tile(goal, (args.batch, 1))
@@ -141,6 +145,13 @@ def main() -> None:
     parser.add_argument("--calls", type=int, default=21)
     parser.add_argument("--smoothing", default="none")
     parser.add_argument("--nodes", type=int, default=1000)
+    parser.add_argument("--method", default="astar-prm")
+    parser.add_argument(
+        "--path-capacity",
+        type=int,
+        default=128,
+        help="PlannerConfig.path_capacity of plans (2048 for N = 1e5)",
+    )
     parser.add_argument("--replan", action="store_true")
     parser.add_argument(
         "--recheck",
@@ -172,7 +183,8 @@ def main() -> None:
                 times[name].append(time.perf_counter() - t0)
     what = "replan_batch" if args.replan else "plan_batch"
     print(
-        f"{what}, batch {args.batch}, N = {args.nodes}, smoothing "
+        f"{what}, batch {args.batch}, N = {args.nodes}, "
+        f"{'' if args.replan else args.method + ', '}smoothing "
         f"{args.smoothing!r}, {args.calls} alternating calls each; "
         f"same bits: {identical}"
     )

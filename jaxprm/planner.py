@@ -557,11 +557,12 @@ def _lazy_weights(xy, nbr, resolution):
     return jnp.where(ok, length, jnp.inf)
 
 
-def _lazy_search(grid_map, xy, nbr, weight, radius, config):
+def _lazy_search(grid_map, xy, nbr, weight, radius, priority, config):
     """Lazy PRM: search, certify the path's edges, drop colliding ones.
 
     Repeats up to `config.lazy_rounds` times, all fixed-size. Edges found
-    free are remembered so later rounds do not re-check them.
+    free are remembered so later rounds do not re-check them. `priority`
+    [N] is the relaxation's visiting order (see `search.relax`).
 
     Returns:
       (SearchResult, Path, nbr, weight, done) where done says the last path
@@ -571,7 +572,14 @@ def _lazy_search(grid_map, xy, nbr, weight, radius, config):
     p = config.path_capacity
 
     def search_once(weight):
-        found = search.relax(nbr, weight, 0, 1, max_sweeps=config.max_sweeps)
+        found = search.relax(
+            nbr,
+            weight,
+            0,
+            1,
+            max_sweeps=config.max_sweeps,
+            priority=priority,
+        )
         path = search.extract_path(found.parent, 0, 1, p)
         return found, path
 
@@ -745,14 +753,24 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
 
     h_search = h if astar else jnp.zeros_like(h)
     eta = params.eta if astar else jnp.float32(1.0)
+    # Without pruning the visiting order changes only the number of sweeps,
+    # never a cost: visiting far from the goal first, as A*-PRM does, lets a
+    # cost travel along many edges per sweep (classical PRM included).
     if lazy:
         found, node_path, nbr, weight, lazy_done = _lazy_search(
-            grid_map, xy, nbr, weight, params.radius, config
+            grid_map, xy, nbr, weight, params.radius, h, config
         )
         edge_check = _NoCheck()
     else:
         found = search.relax(
-            nbr, weight, 0, 1, h_search, eta, max_sweeps=config.max_sweeps
+            nbr,
+            weight,
+            0,
+            1,
+            h_search,
+            eta,
+            max_sweeps=config.max_sweeps,
+            priority=h,
         )
         node_path = search.extract_path(
             found.parent, 0, 1, config.path_capacity

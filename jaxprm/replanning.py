@@ -644,6 +644,7 @@ def _replan_one(
         h_search,
         eta,
         max_sweeps=cfg.max_sweeps,
+        priority=h_target,
         g_init=g_init,
     )
     node_path = search.extract_path(

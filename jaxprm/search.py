@@ -10,22 +10,26 @@ canonical loop::
 
     g = inf; g[S] = 0
     while something changed and sweeps < max_sweeps:
-        for each block of nodes, in order (alternating direction):
+        for each block of nodes, in order:
             g[block] = min(g[block], relax_edges_into(block, g))
 
 How it runs fast on a CPU. Each node pulls from a symmetric table: its own
 K slots plus the slots of the edges other nodes list towards it (a reverse
 table built once per call by one integer sort, with an exact overflow list
 for the rare node that has more in-edges than the table holds). A sweep is
-then gathers only, no scatter. The nodes are visited in blocks, in order of
-decreasing heuristic (far from the target first; by index without one),
-forwards and backwards on alternate sweeps, each block reading the costs the
-blocks before it just wrote (block Gauss-Seidel): a cost travels along many
-edges per sweep instead of one, so a few sweeps replace dozens. With at
-most one block (N <= the block size) this is the plain Jacobi sweep.
+then gathers only, no scatter. The nodes are visited in blocks of 16, in
+order of decreasing priority (the heuristic by default: far from the target
+first; by index without one), in the same order every sweep, each block
+reading the costs the blocks before it just wrote (block Gauss-Seidel): a
+cost travels along many edges per sweep instead of one, so a few sweeps
+replace dozens. The block size stays 16 at every N: a cap on the number of
+blocks (64 once) made each block a Jacobi sweep over up to N / 64 nodes, and
+at N = 1e5 took 518 sweeps instead of 32. Sweeping backwards on alternate
+sweeps needed more sweeps on the reference problem, so every sweep runs
+forwards. With one block (N <= 16) this is the plain Jacobi sweep.
 
-A node's parent is updated whenever its cost improves, to the neighbour that
-gave the improvement (the smallest index on ties); with positive weights the
+After convergence each node's parent is the neighbour u minimising
+g(u) + w(u, v) (the smallest index on ties); with positive weights the
 parent pointers never form a cycle. Without pruning the costs equal
 Dijkstra's (any order of relaxations converges to them). Pruning by an
 inadmissible heuristic can leave a node's cost above the sum along its
@@ -102,10 +106,8 @@ class Path(NamedTuple):
     overflow: jax.Array  # [] bool, the path did not fit the capacity
 
 
-# Nodes per block of the Gauss-Seidel sweep: blocks = ceil(N / this), at
-# most _MAX_BLOCKS.
+# Nodes per block of the Gauss-Seidel sweep: blocks = ceil(N / this).
 _BLOCK_NODES = 16
-_MAX_BLOCKS = 64
 
 
 class _Table(NamedTuple):
@@ -277,7 +279,7 @@ def relax(
     nbr = nbr.astype(jnp.int32)
     weight = jnp.where(nbr < n, weight, jnp.inf).astype(jnp.float32)
     eta = jnp.asarray(eta, jnp.float32)
-    n_blocks = min(_MAX_BLOCKS, max(1, -(-n // _BLOCK_NODES)))
+    n_blocks = max(1, -(-n // _BLOCK_NODES))
     block = -(-n // n_blocks)
     m = block * n_blocks
     if heuristic is None:

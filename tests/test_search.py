@@ -93,6 +93,40 @@ def test_admissible_pruning_keeps_goal_cost():
     assert float(weighted.cost[1]) <= 2.0 * float(plain.cost[1]) + 1e-4
 
 
+def test_many_blocks_give_dijkstra_costs_and_valid_parents():
+    # N = 3000 nodes make 188 blocks of 16 (more than the 64 blocks the
+    # sweep was once capped at): every cost equals Dijkstra's, with and
+    # without A* pruning at the goal, and every parent chain is a chain of
+    # roadmap edges whose weights sum to at most the node's cost.
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(11)
+    n, k = 3000, 6
+    xy = rng.uniform(0, 100, size=(n, 2))
+    d, nbr = cKDTree(xy).query(xy, k + 1)
+    nbr, weight = nbr[:, 1:].astype(np.int32), d[:, 1:].astype(np.float32)
+    h = np.linalg.norm(xy - xy[1], axis=1).astype(np.float32)
+    run = jax.jit(search.relax, static_argnums=(2, 3))
+    plain = run(jnp.asarray(nbr), jnp.asarray(weight), 0, 1)
+    pruned = run(jnp.asarray(nbr), jnp.asarray(weight), 0, 1, jnp.asarray(h))
+    ref = scipy_costs(nbr, weight, 0)
+    got = np.asarray(plain.cost, np.float64)
+    assert np.array_equal(np.isfinite(got), np.isfinite(ref))
+    fin = np.isfinite(ref)
+    np.testing.assert_allclose(got[fin], ref[fin], rtol=1e-5)
+    assert np.isfinite(ref[1]) and bool(plain.converged)
+    np.testing.assert_allclose(float(pruned.cost[1]), ref[1], rtol=1e-5)
+    parent = np.asarray(plain.parent)
+    w = {}
+    for u in range(n):
+        for j in range(k):
+            key = (min(u, nbr[u, j]), max(u, nbr[u, j]))
+            w[key] = min(w.get(key, np.inf), float(weight[u, j]))
+    for v in np.flatnonzero(fin)[1:]:
+        u = parent[v]
+        assert got[u] + w[(min(u, v), max(u, v))] <= got[v] * (1 + 1e-6)
+
+
 def test_unreachable_and_overflow():
     # A chain 0-2-3-...-9-1 of 10 nodes and an isolated node.
     n = 11
