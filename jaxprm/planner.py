@@ -753,9 +753,11 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
 
     h_search = h if astar else jnp.zeros_like(h)
     eta = params.eta if astar else jnp.float32(1.0)
-    # Without pruning the visiting order changes only the number of sweeps,
-    # never a cost: visiting far from the goal first, as A*-PRM does, lets a
-    # cost travel along many edges per sweep (classical PRM included).
+    # The visiting order sets how many sweeps the relaxation needs. With
+    # PRM's zero heuristic only nodes costlier than the goal are pruned, and
+    # the costs below the goal's, which the path is read from, are exact in
+    # any order. Visiting far from the goal first, as A*-PRM does, lets a
+    # cost travel along many edges per sweep.
     if lazy:
         found, node_path, nbr, weight, lazy_done = _lazy_search(
             grid_map, xy, nbr, weight, params.radius, h, config

@@ -24,9 +24,9 @@ reading the costs the blocks before it just wrote (block Gauss-Seidel): a
 cost travels along many edges per sweep instead of one, so a few sweeps
 replace dozens. The block size stays 16 at every N: a cap on the number of
 blocks (64 once) made each block a Jacobi sweep over up to N / 64 nodes, and
-at N = 1e5 took 518 sweeps instead of 32. Sweeping backwards on alternate
-sweeps needed more sweeps on the reference problem, so every sweep runs
-forwards. With one block (N <= 16) this is the plain Jacobi sweep.
+at N = 1e5 took over 500 sweeps instead of about 30. Sweeping backwards
+on alternate sweeps needed more sweeps on the reference problem, so every
+sweep runs forwards. With one block (N <= 16) this is the plain Jacobi sweep.
 
 After convergence each node's parent is the neighbour u minimising
 g(u) + w(u, v) (the smallest index on ties); with positive weights the
