@@ -307,7 +307,7 @@ def relax(
             return jnp.float32(jnp.inf)
         return g[dst_pos]
 
-    def relax_block(b, g, bound, enabled):
+    def relax_block(b, g, bound):
         start = b * block
         src = jax.lax.dynamic_slice(table.src, (start, 0), (block, width))
         w = jax.lax.dynamic_slice(table.weight, (start, 0), (block, width))
@@ -316,36 +316,28 @@ def relax(
         pull = g[src] + w
         keep = pull + eta * hb[:, None] < bound
         best = jnp.min(jnp.where(keep, pull, jnp.inf), axis=1)
-        new = jnp.where(enabled, jnp.minimum(best, old), old)
+        new = jnp.minimum(best, old)
         return jax.lax.dynamic_update_slice(g, new, (start,))
 
-    def relax_layer(layer, g, bound, enabled):
+    def relax_layer(layer, g, bound):
         r = (layer + 1) * k + jnp.arange(k, dtype=jnp.int32)[None, :]
         held = r < table.n_in[:, None]
         at = jnp.where(held, table.first[:-1, None] + r, e)
         pull = g[table.edge_src[at]] + table.edge_weight[at]
         keep = pull + eta * h_pos[:, None] < bound
         best = jnp.min(jnp.where(keep, pull, jnp.inf), axis=1)
-        new = jnp.where(enabled, jnp.minimum(best, g[:m]), g[:m])
+        new = jnp.minimum(best, g[:m])
         return g.at[:m].set(new)
 
-    def sweep(g, forward, enabled):
+    def sweep(g):
         """One pass over all blocks, then over the extra in-edge layers."""
         bound = bound_of(g)
         before = g
         g = jax.lax.fori_loop(
-            0,
-            n_blocks,
-            lambda i, g: relax_block(
-                i if forward else n_blocks - 1 - i, g, bound, enabled
-            ),
-            g,
+            0, n_blocks, lambda i, g: relax_block(i, g, bound), g
         )
         g = jax.lax.fori_loop(
-            0,
-            table.layers,
-            lambda i, g: relax_layer(i, g, bound, enabled),
-            g,
+            0, table.layers, lambda i, g: relax_layer(i, g, bound), g
         )
         return g, jnp.any(g < before)
 
@@ -355,7 +347,7 @@ def relax(
 
     def body(state):
         g, _, sweeps = state
-        g, changed = sweep(g, True, jnp.array(True))
+        g, changed = sweep(g)
         return g, changed, sweeps + 1
 
     # Position m holds inf for the "none" slots.
