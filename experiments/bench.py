@@ -642,7 +642,9 @@ def worker_profile(spec: dict) -> dict:
                 capacity=config.cell_capacity,
             )
         else:
-            cand, dist = roadmap.dense_candidates(xy, valid, c)
+            cand, dist, _ = roadmap.dense_candidates(
+                xy, valid, c, full_search_rows=planner.FULL_SEARCH_ROWS
+            )
         rule = config.k_rule if astar else "fixed"
         return h, cand, dist, roadmap.dynamic_k(h, h[0], p.k, rule)
 

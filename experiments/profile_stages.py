@@ -113,7 +113,8 @@ def main():
         )
 
     def knn(grid_map, field, xy, valid):
-        return roadmap.dense_candidates(xy, valid, c)
+        # Older package copies return (idx, dist), newer ones add `exact`.
+        return roadmap.dense_candidates(xy, valid, c)[:2]
 
     # The planner's pair dedupe, where the package copy has one.
     pairs = {}

@@ -40,8 +40,10 @@ K_RULES = ("paper", "half")
 SELECTS = ("free", "paper")
 SMOOTHERS = ("gradient", "bspline", "none")
 NEIGHBOR_SEARCHES = ("auto", "dense", "grid")
-# Below this many nodes the dense N x N neighbour search is the faster one.
-DENSE_LIMIT = 4096
+# Nodes the "auto" neighbour search may search in full (`roadmap.
+# dense_candidates`): uniform and corridor samples need a handful; a sample
+# far denser somewhere than on average would need thousands, at N^2 cost.
+FULL_SEARCH_ROWS = 256
 # Problems vmapped together by default (PlannerConfig.batch_chunk): at
 # N = 1000 chunks of 32 ran 5-27% faster per plan than the whole batch of
 # 64-1024 (2-core CPU, see README "Performance").
@@ -70,8 +72,9 @@ _STATUS_TEXT = {
     Status.INVALID_GOAL: "goal is off the map, within the robot radius of an "
     "obstacle, or equal to the start",
     Status.NO_PATH: "the roadmap does not connect start and goal",
-    Status.KNN_OVERFLOW: "the neighbour grid could not guarantee exact "
-    "nearest candidates for some nodes (raise cell_capacity or levels)",
+    Status.KNN_OVERFLOW: "the neighbour search could not guarantee exact "
+    "nearest candidates for some nodes (a very uneven sample; "
+    'neighbor_search="dense" is always exact)',
     Status.NOT_CONVERGED: "the relaxation hit max_sweeps before converging",
     Status.NONFINITE: "a non-finite value reached the result",
     Status.EDGE_BUFFER_OVERFLOW: "some edges did not fit the exact-check "
@@ -117,8 +120,12 @@ class PlannerConfig:
         then drop the colliding ones, as the paper's text orders it).
       n_candidates: candidate pool per node for Eq. 1 scoring (default
         2 K for A*-PRM, K for PRM).
-      neighbor_search: "auto" (dense up to 4096 nodes, else grid), "dense"
-        or "grid".
+      neighbor_search: "auto" (default: the exact blocked search of
+        `roadmap.dense_candidates`, its full-search fallback bounded to
+        `FULL_SEARCH_ROWS` nodes, the rest flagged), "dense" (the same,
+        unbounded: always exact, N^2 time for a very uneven sample) or
+        "grid" (the multi-level grid hash: slower and inexact for some
+        nodes at N = 1e4 and more, flagged; kept for comparison).
       grid_levels, grid_table, cell_capacity: the grid hash (levels twice
         as coarse each, buckets per axis, members read per bucket).
       path_capacity: P, the most nodes of a roadmap path.
@@ -192,8 +199,6 @@ class PlannerConfig:
 
     @property
     def uses_grid(self) -> bool:
-        if self.neighbor_search == "auto":
-            return self.n_nodes > DENSE_LIMIT
         return self.neighbor_search == "grid"
 
     @property
@@ -693,8 +698,11 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
         )
         knn_inexact = jnp.sum(~exact, dtype=jnp.int32)
     else:
-        cand, cand_dist = roadmap.dense_candidates(xy, valid, c)
-        knn_inexact = jnp.int32(0)
+        bound = FULL_SEARCH_ROWS if config.neighbor_search == "auto" else None
+        cand, cand_dist, exact = roadmap.dense_candidates(
+            xy, valid, c, full_search_rows=bound
+        )
+        knn_inexact = jnp.sum(~exact, dtype=jnp.int32)
     if astar:
         k_node = roadmap.dynamic_k(h, h[0], params.k, config.k_rule)
         score_weight = params.score_weight

@@ -3,7 +3,9 @@
 For every node u (paper II.C(1).3):
 
 1. candidates: its C nearest valid nodes, from a dense N x N search for
-   small N or a multi-level grid hash for large N;
+   small N and a blocked grid search without the N x N term above
+   (`dense_candidates`; exact, or flagged where a bound stops it), or
+   from the older multi-level grid hash (`grid_candidates`);
 2. its number of connections k_u: the paper's rule
    k_u = max(floor(k_nb * (1 - h_u / h_max)), 3), or a variant that keeps
    at least ceil(k_nb / 2) (see `PlannerConfig.k_rule`); classical PRM uses
@@ -17,7 +19,8 @@ For every node u (paper II.C(1).3):
 The edge table is [N, K_max] with sentinel N and a validity mask; each entry
 is an undirected edge.
 
-The grid hash. Level l has cells of side s * 2^l (s traced), hashed into a
+The grid hash (`PlannerConfig(neighbor_search="grid")`, slower than the
+blocked search and inexact for more nodes). Level l has cells of side s * 2^l (s traced), hashed into a
 fixed table of T x T buckets and sorted once; a node's candidates are the
 members of the 3 x 3 cells around it, each read up to a fixed capacity. A
 node's search at a level is exact when no bucket it reads overflowed and its
@@ -224,12 +227,23 @@ def _dense_rows(xy, valid, rows, n_candidates):
 _BLOCK_SLOTS_PER_CANDIDATE = 3.2
 # Largest half-width, in cells, of a node's block.
 _MAX_BLOCK_HALF_WIDTH = 12
+# The second pass, for the nodes the first could not settle: this many
+# times the slots, twice the half-width, in chunks of this many nodes (its
+# cost per node grows as slots times half-width).
+_SECOND_PASS_SCALE = 4
+_SECOND_PASS_CHUNK = 32
 # Rows per chunk of the exact fallback.
 _FALLBACK_CHUNK = 32
 
 
-def dense_candidates(xy: jax.Array, valid: jax.Array, n_candidates: int):
-    """The C nearest valid nodes of every node, exactly.
+def dense_candidates(
+    xy: jax.Array,
+    valid: jax.Array,
+    n_candidates: int,
+    *,
+    full_search_rows: int | None = None,
+):
+    """The C nearest valid nodes of every node, exactly where it says so.
 
     The result is that of a full N x N search (`jax.lax.top_k` of minus
     the squared distances: sorted by distance, ties to the lower index).
@@ -240,31 +254,56 @@ def dense_candidates(xy: jax.Array, valid: jax.Array, n_candidates: int):
     C nearest there. Every node outside a block of half-width j cells is
     more than j cell sides away, so the block's answer is exact when its
     C-th distance is below that (or the block holds every node) and no two
-    of its first C + 1 distances tie. The few remaining nodes (sparse
-    outliers, ties) are searched in full, in fixed-size chunks.
+    of its first C + 1 distances tie. The nodes this leaves unsettled
+    (sparse outliers next to dense regions, regions denser than the
+    average) get a second pass on the same grid with 4 M slots and blocks
+    up to twice as wide, in chunks of 32 nodes, only as many as needed.
+    What remains (ties; clusters of more than 4 M nodes within a few
+    cells) is searched in full, in chunks of 32 rows. Uniform and
+    corridor sampling leave a handful of ties at N = 1e3 to 1e5; a tight
+    cluster of thousands of nodes leaves thousands, and the full search
+    grows as N^2: `full_search_rows` bounds it, and the nodes beyond the
+    bound keep the C nearest of the nodes their block read (true
+    neighbours, not necessarily the nearest) with `exact` False.
 
     Args:
       xy: [N, 2] node positions.
       valid: [N] bool.
       n_candidates: static C < N.
+      full_search_rows: static bound on the nodes searched in full
+        (rounded up to whole chunks of 32); None: no bound, every node
+        exact.
 
     Returns:
       (idx [N, C] int32 with sentinel N, dist [N, C] float32, inf where
-      absent).
+      absent; exact [N] bool, True where the row is the full search's,
+      and for every invalid node).
     """
     n = xy.shape[0]
     c = n_candidates
     m = 8 * math.ceil(_BLOCK_SLOTS_PER_CANDIDATE * (c + 1) / 8)
     if n <= 2 * m:
-        return _dense_rows(xy, valid, None, c)
-    return _blocked_candidates(xy, valid, c, m)
+        idx, dist = _dense_rows(xy, valid, None, c)
+        return idx, dist, jnp.ones((n,), bool)
+    return _blocked_candidates(xy, valid, c, m, full_search_rows)
 
 
-def _blocked_candidates(xy, valid, c, m):
-    """`dense_candidates` by square blocks of a grid; see there."""
+class _BlockGrid(NamedTuple):
+    """Nodes bucketed into a uniform grid (see `dense_candidates`)."""
+
+    side: int  # static cells per axis
+    cell_side: jax.Array  # [] metres
+    cx: jax.Array  # [N] int32 cell column of each node
+    cy: jax.Array  # [N] int32 cell row
+    order: jax.Array  # [N] int32 nodes sorted by cell, then index
+    first: jax.Array  # [side^2 + 1] int32 start of each cell in order
+    table: jax.Array  # [side + 1, side + 1] int32 summed-area table
+
+
+def _block_grid(xy, valid) -> _BlockGrid:
+    """Buckets the valid nodes into a grid of about 4 N cells."""
     n = xy.shape[0]
     side = max(4, math.ceil(2.0 * math.sqrt(n)))
-    j_max = min(_MAX_BLOCK_HALF_WIDTH, side)
     big = jnp.float32(jnp.inf)
     lo = jnp.min(jnp.where(valid[:, None], xy, big), axis=0)
     hi = jnp.max(jnp.where(valid[:, None], xy, -big), axis=0)
@@ -283,7 +322,6 @@ def _blocked_candidates(xy, valid, c, m):
         order = jnp.sort(cell * n + jnp.arange(n, dtype=jnp.int32)) % n
     else:
         order = jnp.argsort(cell, stable=True)
-    order = order.astype(jnp.int32)
     counts = jnp.zeros((n_keys,), jnp.int32).at[cell].add(1)
     first = jnp.concatenate([jnp.zeros((1,), jnp.int32), _cumsum(counts[:-1])])
     # Summed-area table of the cell counts, by two triangular products.
@@ -292,7 +330,27 @@ def _blocked_candidates(xy, valid, c, m):
     hp = jax.lax.Precision.HIGHEST
     sat = jnp.dot(jnp.dot(tri, grid, precision=hp), tri.T, precision=hp)
     table = jnp.pad(sat.astype(jnp.int32), ((1, 0), (1, 0)))
+    return _BlockGrid(
+        side, cell_side, cx, cy, order.astype(jnp.int32), first, table
+    )
 
+
+def _block_rows(xy, valid, grid: _BlockGrid, rows, c, m, j_max):
+    """The blocked search for some nodes (see `dense_candidates`).
+
+    Args:
+      rows: [R] int32 node indices (< N).
+      c: static C; m: static slots read per node; j_max: static largest
+        half-width in cells.
+
+    Returns:
+      (idx [R, C] int32, sentinel N; dist [R, C] float32; exact [R] bool,
+      where the block's answer is the full search's).
+    """
+    n = xy.shape[0]
+    side, table = grid.side, grid.table
+    j_max = min(j_max, side)
+    cx, cy = grid.cx[rows], grid.cy[rows]
     # The largest half-width j whose block holds at most m nodes.
     js = jnp.arange(1, j_max + 1, dtype=jnp.int32)[None, :]
     r0 = jnp.clip(cy[:, None] - js, 0, side - 1)
@@ -310,9 +368,12 @@ def _blocked_candidates(xy, valid, c, m):
     row = jnp.clip(row, 0, side - 1) * side
     col0 = jnp.clip(cx - half, 0, side - 1)[:, None]
     col1 = jnp.clip(cx + half, 0, side - 1)[:, None] + 1
-    begin = first[row + col0]
-    run = jnp.where(run_ok & (j[:, None] > 0), first[row + col1] - begin, 0)
+    begin = grid.first[row + col0]
+    # Where even the 3 x 3 block holds more than m nodes (j = 0), its first
+    # m in the sorted order: true neighbours, not exact.
+    run = jnp.where(run_ok, grid.first[row + col1] - begin, 0)
     runs = 2 * j_max + 1
+    hp = jax.lax.Precision.HIGHEST
     ends = jnp.dot(
         run.astype(jnp.float32),
         jnp.triu(jnp.ones((runs, runs), jnp.float32)),
@@ -323,7 +384,7 @@ def _blocked_candidates(xy, valid, c, m):
     # Slot q lies in run t = #{s: ends[s] <= q}, at position begin[t] + q -
     # (ends[t] - run[t]) of the order: q + offset[t]. offset[t] is summed up
     # from its steps over the runs ending at or before q, in the same pass
-    # as the count (no gathers of [N, M] indices).
+    # as the count (no gathers of [R, M] indices).
     offset = begin - (ends - run)
     step = offset[:, 1:] - offset[:, :-1]
     passed = ends[:, None, :-1] <= slot[None, :, None]
@@ -333,28 +394,71 @@ def _blocked_candidates(xy, valid, c, m):
         + jnp.sum(jnp.where(passed, step[:, None, :], 0), axis=-1)
     )
     member = slot[None, :] < total[:, None]
-    cand = jnp.where(member, order[jnp.clip(pos, 0, n - 1)], n)
+    cand = jnp.where(member, grid.order[jnp.clip(pos, 0, n - 1)], n)
 
     xy_pad = jnp.concatenate([xy, jnp.zeros((1, 2), xy.dtype)])
-    d2 = _squared_norm(xy[:, None, :] - xy_pad[cand])
-    usable = member & (cand != jnp.arange(n)[:, None]) & valid[:, None]
+    d2 = _squared_norm(xy[rows][:, None, :] - xy_pad[cand])
+    usable = member & (cand != rows[:, None]) & valid[rows][:, None]
     d2 = jnp.where(usable, d2, jnp.inf)
     near, pick = smallest_k(d2, c + 1)
     idx = jnp.take_along_axis(cand, pick, 1)
     present = jnp.isfinite(near)
     tie = jnp.any((near[:, 1:] == near[:, :-1]) & present[:, 1:], axis=1)
-    reach = half.astype(jnp.float32) * cell_side * (1.0 - 1e-4)
+    reach = half.astype(jnp.float32) * grid.cell_side * (1.0 - 1e-4)
     covered = jnp.sqrt(near[:, c - 1]) < reach
     n_valid = jnp.sum(valid, dtype=jnp.int32)
     exact = (j > 0) & ~tie & (covered | (total == n_valid))
-    out_idx = jnp.where(present[:, :c], idx[:, :c], n).astype(jnp.int32)
-    out_dist = jnp.where(present[:, :c], jnp.sqrt(near[:, :c]), jnp.inf)
+    return (
+        jnp.where(present[:, :c], idx[:, :c], n).astype(jnp.int32),
+        jnp.where(present[:, :c], jnp.sqrt(near[:, :c]), jnp.inf),
+        exact,
+    )
+
+
+def _blocked_candidates(xy, valid, c, m, full_search_rows):
+    """`dense_candidates` by square blocks of a grid; see there."""
+    n = xy.shape[0]
+    grid = _block_grid(xy, valid)
+    every = jnp.arange(n, dtype=jnp.int32)
+    out_idx, out_dist, exact = _block_rows(
+        xy, valid, grid, every, c, m, _MAX_BLOCK_HALF_WIDTH
+    )
+    exact = exact | ~valid
+    chunk = _FALLBACK_CHUNK
+
+    # The second pass: more slots and wider blocks, in chunks, only as
+    # many as there are unsettled nodes.
+    scale = _SECOND_PASS_SCALE
+    if n > scale * m:
+        rows_per = min(_SECOND_PASS_CHUNK, n)
+        again = _compact(~exact, -(-n // rows_per) * rows_per, n)
+        n_again = jnp.sum(~exact, dtype=jnp.int32)
+
+        def second_pass(i, out):
+            sel = jax.lax.dynamic_slice(again, (i * rows_per,), (rows_per,))
+            got = _block_rows(
+                xy, valid, grid, jnp.minimum(sel, n - 1), c, scale * m,
+                2 * _MAX_BLOCK_HALF_WIDTH,
+            )  # fmt: skip
+            return tuple(
+                o.at[sel].set(g, mode="drop")
+                for o, g in zip(out, got, strict=True)
+            )
+
+        out_idx, out_dist, exact = jax.lax.fori_loop(
+            0,
+            (n_again + rows_per - 1) // rows_per,
+            second_pass,
+            (out_idx, out_dist, exact),
+        )
 
     # The rest by the full search, only as many chunks as needed.
-    redo = valid & ~exact
-    n_redo = jnp.sum(redo, dtype=jnp.int32)
-    chunk = _FALLBACK_CHUNK
-    rows = _compact(redo, -(-n // chunk) * chunk, n)
+    n_chunks = -(-n // chunk)
+    if full_search_rows is not None:
+        n_chunks = min(n_chunks, max(1, -(-full_search_rows // chunk)))
+    rows = _compact(~exact, n_chunks * chunk, n)
+    n_redo = jnp.sum(~exact, dtype=jnp.int32)
+    n_run = jnp.minimum((n_redo + chunk - 1) // chunk, n_chunks)
 
     def full_search(i, out):
         sel = jax.lax.dynamic_slice(rows, (i * chunk,), (chunk,))
@@ -363,9 +467,12 @@ def _blocked_candidates(xy, valid, c, m):
             o.at[sel].set(g, mode="drop") for o, g in zip(out, got, strict=True)
         )
 
-    return jax.lax.fori_loop(
-        0, (n_redo + chunk - 1) // chunk, full_search, (out_idx, out_dist)
+    out_idx, out_dist = jax.lax.fori_loop(
+        0, n_run, full_search, (out_idx, out_dist)
     )
+    searched = jnp.arange(n_chunks * chunk) < n_run * chunk
+    exact = exact.at[jnp.where(searched, rows, n)].set(True, mode="drop")
+    return out_idx, out_dist, exact
 
 
 def _grid_level(xy, valid, n_candidates, cell, table, capacity):

@@ -49,12 +49,98 @@ def test_dense_candidates_equal_argsort(seed):
     rng = np.random.default_rng(seed)
     xy = rng.uniform(0, 100, size=(300, 2)).astype(np.float32)
     valid = rng.random(300) > 0.1
-    idx, dist = _DENSE(jnp.asarray(xy), jnp.asarray(valid), 12)
+    idx, dist, exact = _DENSE(jnp.asarray(xy), jnp.asarray(valid), 12)
+    assert np.all(np.asarray(exact))
     ref_d, ref_i = brute_knn(xy.astype(np.float64), valid, 12)
     v = valid
     np.testing.assert_allclose(np.asarray(dist)[v], ref_d[v], rtol=1e-5)
     assert np.array_equal(np.asarray(idx)[v], ref_i[v])
     assert np.all(np.asarray(idx)[~v] == 300)
+
+
+def _uneven_sample(rng, n, width):
+    """A dense band (corridor sampling at its extreme) plus a sparse rest."""
+    m = int(0.7 * n)
+    t = rng.uniform(0, 1, m)
+    band = np.stack([50 + 800 * t, 500 - 450 * t], 1)
+    band += rng.normal(0, width, (m, 2))
+    rest = rng.uniform(0, 1, (n - m, 2)) * [900, 550]
+    return np.concatenate([band, rest]).astype(np.float32)
+
+
+def test_blocked_search_settles_outliers_in_its_second_pass():
+    # Sparse nodes beside a dense band: the first pass's blocks stop at M
+    # nodes before reaching their C-th neighbour, the second pass (4 M
+    # slots) settles them, so at most ties reach the full search, and the
+    # rows equal the brute force's.
+    rng = np.random.default_rng(7)
+    n, c = 3000, 20
+    xy = _uneven_sample(rng, n, 20.0)
+    valid = rng.random(n) > 0.1
+    full = jax.jit(
+        roadmap.dense_candidates,
+        static_argnums=2,
+        static_argnames="full_search_rows",
+    )
+    idx, dist, exact = full(jnp.asarray(xy), jnp.asarray(valid), c)
+    ref_d, ref_i = brute_knn(xy.astype(np.float64), valid, c)
+    assert np.all(np.asarray(exact))
+    assert np.array_equal(np.asarray(idx)[valid], ref_i[valid])
+    np.testing.assert_allclose(np.asarray(dist)[valid], ref_d[valid], rtol=1e-5)
+    # The same rows with the full search allowed a single chunk: the first
+    # pass leaves hundreds unsettled here, so this holds only if the second
+    # pass settles them.
+    _, _, one_chunk = full(
+        jnp.asarray(xy), jnp.asarray(valid), c, full_search_rows=1
+    )
+    assert np.all(np.asarray(one_chunk))
+
+
+def test_bounded_full_search_flags_what_it_leaves():
+    # A tight cluster of 2800 nodes: both passes' blocks hold too many to
+    # settle them, so they need the full search. Bounded to one chunk, the
+    # rest keep true neighbours from their blocks and say they are not
+    # exact; the exact rows are the brute force's.
+    rng = np.random.default_rng(8)
+    n, c = 4000, 20
+    xy = np.concatenate(
+        [
+            rng.normal([400, 300], 5.0, (2800, 2)),
+            rng.uniform(0, 1, (n - 2800, 2)) * [900, 550],
+        ]
+    ).astype(np.float32)
+    valid = np.ones(n, bool)
+    f = jax.jit(
+        roadmap.dense_candidates,
+        static_argnums=2,
+        static_argnames="full_search_rows",
+    )
+    idx, dist, exact = f(
+        jnp.asarray(xy), jnp.asarray(valid), c, full_search_rows=32
+    )
+    idx, dist, exact = map(np.asarray, (idx, dist, exact))
+    ref_d, ref_i = brute_knn(xy.astype(np.float64), valid, c)
+    assert 32 < np.sum(~exact) < n
+    assert np.array_equal(idx[exact], ref_i[exact])
+    # The rest: other nodes at their true distances, ascending; a full
+    # row for every node of the cluster (sentinels only where a sparse
+    # node's block held fewer than C others).
+    rest = ~exact
+    rows = np.nonzero(rest)[0]
+    got = idx[rest]
+    present = got < n
+    assert np.all(present[rows < 2800])
+    assert np.all(got != rows[:, None])
+    gap = xy[np.minimum(got, n - 1)] - xy[rows][:, None]
+    true = np.linalg.norm(gap, axis=-1)
+    np.testing.assert_allclose(dist[rest][present], true[present], rtol=1e-5)
+    assert np.all(np.isinf(dist[rest][~present]))
+    assert np.all(dist[rest][:, 1:] >= dist[rest][:, :-1])
+    assert not np.array_equal(idx[rest], ref_i[rest])
+    # Unbounded, every row is exact.
+    idx_all, _, exact_all = f(jnp.asarray(xy), jnp.asarray(valid), c)
+    assert np.all(np.asarray(exact_all))
+    assert np.array_equal(np.asarray(idx_all), ref_i)
 
 
 @pytest.mark.parametrize("seed", range(3))
@@ -80,7 +166,7 @@ def test_grid_candidates_equal_dense_where_exact(seed):
         table=40,
         capacity=24,
     )
-    d_idx, d_dist = _DENSE(jnp.asarray(xy), jnp.asarray(valid), c)
+    d_idx, d_dist, _ = _DENSE(jnp.asarray(xy), jnp.asarray(valid), c)
     exact = np.asarray(exact)
     assert exact[valid].mean() > 0.8
     np.testing.assert_allclose(
@@ -125,7 +211,7 @@ def test_eq1_scoring_matches_numpy():
     xy = rng.uniform(0, 10, size=(n, 2)).astype(np.float32)
     goal = np.array([9.0, 9.0], np.float32)
     valid = np.ones(n, bool)
-    cand, dist = roadmap.dense_candidates(
+    cand, dist, _ = roadmap.dense_candidates(
         jnp.asarray(xy), jnp.asarray(valid), c
     )
     h = np.abs(xy - goal).sum(1)  # Manhattan
@@ -161,7 +247,7 @@ def _pair_problem(seed):
     grid_map = GridMap.from_occupancy(occ, 0.5)
     xy = rng.uniform([0, 0], [30, 20], size=(200, 2)).astype(np.float32)
     valid = jnp.asarray(rng.random(200) > 0.05)
-    cand, _ = _DENSE(jnp.asarray(xy), valid, 12)
+    cand, _, _ = _DENSE(jnp.asarray(xy), valid, 12)
     return occ, grid_map, jnp.asarray(xy), cand
 
 
