@@ -643,7 +643,7 @@ def worker_profile(spec: dict) -> dict:
             )
         else:
             cand, dist, _ = roadmap.dense_candidates(
-                xy, valid, c, full_search_rows=planner.FULL_SEARCH_ROWS
+                xy, valid, c, full_search_rows=planner.full_search_rows(n)
             )
         rule = config.k_rule if astar else "fixed"
         return h, cand, dist, roadmap.dynamic_k(h, h[0], p.k, rule)

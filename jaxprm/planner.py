@@ -40,10 +40,19 @@ K_RULES = ("paper", "half")
 SELECTS = ("free", "paper")
 SMOOTHERS = ("gradient", "bspline", "none")
 NEIGHBOR_SEARCHES = ("auto", "dense", "grid")
-# Nodes the "auto" neighbour search may search in full (`roadmap.
-# dense_candidates`): uniform and corridor samples need a handful; a sample
-# far denser somewhere than on average would need thousands, at N^2 cost.
+# Node pairs the "auto" neighbour search may read in its full search
+# (`roadmap.dense_candidates`), or at least FULL_SEARCH_ROWS nodes: uniform
+# and corridor samples need a handful of nodes; a sample far denser
+# somewhere than on average would need thousands, at N^2 cost.
+FULL_SEARCH_PAIRS = 2**24
 FULL_SEARCH_ROWS = 256
+
+
+def full_search_rows(n_nodes: int) -> int:
+    """Nodes the "auto" neighbour search may search in full (all up to 4096)."""
+    return max(FULL_SEARCH_ROWS, FULL_SEARCH_PAIRS // max(n_nodes, 1))
+
+
 # Problems vmapped together by default (PlannerConfig.batch_chunk): at
 # N = 1000 chunks of 32 ran 5-27% faster per plan than the whole batch of
 # 64-1024 (2-core CPU, see README "Performance").
@@ -121,8 +130,8 @@ class PlannerConfig:
       n_candidates: candidate pool per node for Eq. 1 scoring (default
         2 K for A*-PRM, K for PRM).
       neighbor_search: "auto" (default: the exact blocked search of
-        `roadmap.dense_candidates`, its full-search fallback bounded to
-        `FULL_SEARCH_ROWS` nodes, the rest flagged), "dense" (the same,
+        `roadmap.dense_candidates`, its full-search fallback bounded by
+        `full_search_rows`, the rest flagged), "dense" (the same,
         unbounded: always exact, N^2 time for a very uneven sample) or
         "grid" (the multi-level grid hash: slower and inexact for some
         nodes at N = 1e4 and more, flagged; kept for comparison).
@@ -698,7 +707,8 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
         )
         knn_inexact = jnp.sum(~exact, dtype=jnp.int32)
     else:
-        bound = FULL_SEARCH_ROWS if config.neighbor_search == "auto" else None
+        auto = config.neighbor_search == "auto"
+        bound = full_search_rows(n) if auto else None
         cand, cand_dist, exact = roadmap.dense_candidates(
             xy, valid, c, full_search_rows=bound
         )

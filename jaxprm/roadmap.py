@@ -20,13 +20,14 @@ The edge table is [N, K_max] with sentinel N and a validity mask; each entry
 is an undirected edge.
 
 The grid hash (`PlannerConfig(neighbor_search="grid")`, slower than the
-blocked search and inexact for more nodes). Level l has cells of side s * 2^l (s traced), hashed into a
-fixed table of T x T buckets and sorted once; a node's candidates are the
-members of the 3 x 3 cells around it, each read up to a fixed capacity. A
-node's search at a level is exact when no bucket it reads overflowed and its
-C-th candidate lies within one cell side (every closer node is then in the
-block). Each node takes the finest exact level; a node exact at none is
-counted and flagged (`KNN_OVERFLOW`), never silently approximated.
+blocked search and inexact for more nodes). Level l has cells of side
+s * 2^l (s traced), hashed into a fixed table of T x T buckets and sorted
+once; a node's candidates are the members of the 3 x 3 cells around it,
+each read up to a fixed capacity. A node's search at a level is exact
+when no bucket it reads overflowed and its C-th candidate lies within one
+cell side (every closer node is then in the block). Each node takes the
+finest exact level; a node exact at none is counted and flagged
+(`KNN_OVERFLOW`), never silently approximated.
 """
 
 from __future__ import annotations
@@ -229,9 +230,11 @@ _BLOCK_SLOTS_PER_CANDIDATE = 3.2
 _MAX_BLOCK_HALF_WIDTH = 12
 # The second pass, for the nodes the first could not settle: this many
 # times the slots, twice the half-width, in chunks of this many nodes (its
-# cost per node grows as slots times half-width).
+# cost per node grows as slots times half-width). Up to _SECOND_PASS_MIN
+# nodes the full search of those few costs no more and compiles faster.
 _SECOND_PASS_SCALE = 4
 _SECOND_PASS_CHUNK = 32
+_SECOND_PASS_MIN = 4096
 # Rows per chunk of the exact fallback.
 _FALLBACK_CHUNK = 32
 
@@ -257,7 +260,8 @@ def dense_candidates(
     of its first C + 1 distances tie. The nodes this leaves unsettled
     (sparse outliers next to dense regions, regions denser than the
     average) get a second pass on the same grid with 4 M slots and blocks
-    up to twice as wide, in chunks of 32 nodes, only as many as needed.
+    up to twice as wide, in chunks of 32 nodes, only as many as needed
+    (above 4096 nodes; below, the full search takes them).
     What remains (ties; clusters of more than 4 M nodes within a few
     cells) is searched in full, in chunks of 32 rows. Uniform and
     corridor sampling leave a handful of ties at N = 1e3 to 1e5; a tight
@@ -429,7 +433,7 @@ def _blocked_candidates(xy, valid, c, m, full_search_rows):
     # The second pass: more slots and wider blocks, in chunks, only as
     # many as there are unsettled nodes.
     scale = _SECOND_PASS_SCALE
-    if n > scale * m:
+    if n > max(scale * m, _SECOND_PASS_MIN):
         rows_per = min(_SECOND_PASS_CHUNK, n)
         again = _compact(~exact, -(-n // rows_per) * rows_per, n)
         n_again = jnp.sum(~exact, dtype=jnp.int32)
