@@ -436,23 +436,13 @@ def _blocked_candidates(xy, valid, c, m, full_search_rows):
     if n > max(scale * m, _SECOND_PASS_MIN):
         rows_per = min(_SECOND_PASS_CHUNK, n)
         again = _compact(~exact, -(-n // rows_per) * rows_per, n)
-        n_again = jnp.sum(~exact, dtype=jnp.int32)
-
-        def second_pass(i, out):
-            sel = jax.lax.dynamic_slice(again, (i * rows_per,), (rows_per,))
-            got = _block_rows(
-                xy, valid, grid, jnp.minimum(sel, n - 1), c, scale * m,
-                2 * _MAX_BLOCK_HALF_WIDTH,
-            )  # fmt: skip
-            return tuple(
-                o.at[sel].set(g, mode="drop")
-                for o, g in zip(out, got, strict=True)
-            )
-
-        out_idx, out_dist, exact = jax.lax.fori_loop(
-            0,
-            (n_again + rows_per - 1) // rows_per,
-            second_pass,
+        out_idx, out_dist, exact = _rows_in_chunks(
+            lambda sel: _block_rows(
+                xy, valid, grid, sel, c, scale * m, 2 * _MAX_BLOCK_HALF_WIDTH
+            ),
+            again,
+            jnp.sum(~exact, dtype=jnp.int32),
+            rows_per,
             (out_idx, out_dist, exact),
         )
 
@@ -461,22 +451,42 @@ def _blocked_candidates(xy, valid, c, m, full_search_rows):
     if full_search_rows is not None:
         n_chunks = min(n_chunks, max(1, -(-full_search_rows // chunk)))
     rows = _compact(~exact, n_chunks * chunk, n)
-    n_redo = jnp.sum(~exact, dtype=jnp.int32)
-    n_run = jnp.minimum((n_redo + chunk - 1) // chunk, n_chunks)
+    n_run = jnp.minimum(jnp.sum(~exact, dtype=jnp.int32), n_chunks * chunk)
+    out_idx, out_dist = _rows_in_chunks(
+        lambda sel: _dense_rows(xy, valid, sel, c),
+        rows,
+        n_run,
+        chunk,
+        (out_idx, out_dist),
+    )
+    exact = exact.at[jnp.where(jnp.arange(rows.shape[0]) < n_run, rows, n)].set(
+        True, mode="drop"
+    )
+    return out_idx, out_dist, exact
 
-    def full_search(i, out):
+
+def _rows_in_chunks(search, rows, count, chunk, out):
+    """Runs a row search on the first `count` entries of `rows`, by chunks.
+
+    Args:
+      search: [chunk] int32 node indices (< N) -> arrays with those rows.
+      rows: [R] int32 node indices, padded with N (R a multiple of chunk).
+      count: [] int32 entries to search; only the chunks holding them run.
+      out: [N, ...] arrays the results are written into (padding dropped).
+
+    Returns:
+      `out` with the searched rows replaced.
+    """
+    n = out[0].shape[0]
+
+    def step(i, out):
         sel = jax.lax.dynamic_slice(rows, (i * chunk,), (chunk,))
-        got = _dense_rows(xy, valid, jnp.minimum(sel, n - 1), c)
+        got = search(jnp.minimum(sel, n - 1))
         return tuple(
             o.at[sel].set(g, mode="drop") for o, g in zip(out, got, strict=True)
         )
 
-    out_idx, out_dist = jax.lax.fori_loop(
-        0, n_run, full_search, (out_idx, out_dist)
-    )
-    searched = jnp.arange(n_chunks * chunk) < n_run * chunk
-    exact = exact.at[jnp.where(searched, rows, n)].set(True, mode="drop")
-    return out_idx, out_dist, exact
+    return jax.lax.fori_loop(0, (count + chunk - 1) // chunk, step, out)
 
 
 def _grid_level(xy, valid, n_candidates, cell, table, capacity):
