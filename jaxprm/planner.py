@@ -705,14 +705,13 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
             table=config.table,
             capacity=config.cell_capacity,
         )
-        knn_inexact = jnp.sum(~exact, dtype=jnp.int32)
     else:
         auto = config.neighbor_search == "auto"
         bound = full_search_rows(n) if auto else None
         cand, cand_dist, exact = roadmap.dense_candidates(
             xy, valid, c, full_search_rows=bound
         )
-        knn_inexact = jnp.sum(~exact, dtype=jnp.int32)
+    knn_inexact = jnp.sum(~exact, dtype=jnp.int32)
     if astar:
         k_node = roadmap.dynamic_k(h, h[0], params.k, config.k_rule)
         score_weight = params.score_weight
