@@ -154,21 +154,73 @@ def smallest_k(x: jax.Array, k: int):
         # sorts every row in full.
         barrier = jax.lax.optimization_barrier
         return barrier(-neg), barrier(idx.astype(jnp.int32))
-    shape = x.shape[:-1] + (k,)
-    rows = x.reshape(-1, m)
+    bits = jax.lax.bitcast_convert_type(x.astype(jnp.float32), jnp.int32)
+    lows, firsts = _row_minima(bits, k, unique=False)
+    return jax.lax.bitcast_convert_type(lows, jnp.float32), firsts
+
+
+def smallest_k_packed(x: jax.Array, k: int):
+    """`smallest_k` with one row minimum per round instead of two, exact
+    where it says so.
+
+    Each key is an entry's float32 bits with its low b = ceil(log2 M) bits
+    replaced by the entry's index, so one minimum gives both and every key
+    is distinct. Entries whose values agree in all but those b bits come
+    out by index, not value: k + 1 entries are selected, and where their
+    truncated bits strictly increase (ignoring inf), the first k are
+    exactly `smallest_k`'s (an entry out of place shares its truncated bits
+    with one it passes); `distinct` says where. The values returned are the
+    entries' own.
+
+    Args:
+      x: [..., M] float32, >= 0 or inf (no NaN).
+      k: static, 1 <= k < M.
+
+    Returns:
+      (values [..., k] float32, indices [..., k] int32, distinct [...] bool).
+    """
+    m = x.shape[-1]
+    if not 1 <= k < m:
+        raise ValueError(f"k={k} must be in [1, {m - 1}]")
+    b = max(1, math.ceil(math.log2(m)))
+    bits = jax.lax.bitcast_convert_type(x.astype(jnp.float32), jnp.int32)
+    slot = jax.lax.broadcasted_iota(jnp.int32, bits.shape, bits.ndim - 1)
+    keys = (bits & ~((1 << b) - 1)) | slot
+    lows, _ = _row_minima(keys, k + 1, unique=True)
+    idx = lows & ((1 << b) - 1)
+    values = jnp.take_along_axis(x, idx[..., :k], axis=-1)
+    finite = lows < jnp.int32(0x7F800000)  # below the bits of inf
+    rising = (lows[..., 1:] >> b) > (lows[..., :-1] >> b)
+    distinct = jnp.all(rising | ~finite[..., 1:], axis=-1)
+    return values, idx[..., :k], distinct
+
+
+def _row_minima(keys: jax.Array, k: int, *, unique: bool):
+    """The k smallest int32 keys of each row, ascending, by k rounds of a
+    row minimum, with their positions (ties to the lower one) unless the
+    keys are `unique` (positions: None).
+
+    Rows are reduced in tiles of `_SELECT_TILE` along their major axis
+    (contiguous lanes). A taken key is set to the largest int32.
+    """
+    m = keys.shape[-1]
+    shape = keys.shape[:-1] + (k,)
+    rows = keys.reshape(-1, m)
     r = rows.shape[0]
     tile = max(1, min(r, _SELECT_TILE))
     n_tiles = -(-r // tile)
     rows = jnp.pad(rows, ((0, n_tiles * tile - r), (0, 0)))
-    bits = jax.lax.bitcast_convert_type(rows.astype(jnp.float32), jnp.int32)
-    keys = bits.reshape(n_tiles, tile, m).transpose(0, 2, 1)  # [tiles, M, T]
+    keys = rows.reshape(n_tiles, tile, m).transpose(0, 2, 1)  # [tiles, M, T]
     iota = jnp.arange(m, dtype=jnp.int32)[None, :, None]
     taken = jnp.int32(2**31 - 1)
     lows, firsts = [], []
     for _ in range(k):
         low = jnp.min(keys, axis=1, keepdims=True)
-        first = jnp.min(jnp.where(keys == low, iota, m), axis=1, keepdims=True)
         lows.append(low)
+        if unique:
+            keys = jnp.where(keys == low, taken, keys)
+            continue
+        first = jnp.min(jnp.where(keys == low, iota, m), axis=1, keepdims=True)
         firsts.append(first)
         keys = jnp.where(iota == first, taken, keys)
 
@@ -176,8 +228,7 @@ def smallest_k(x: jax.Array, k: int):
         out = jnp.concatenate(parts, axis=1).transpose(0, 2, 1)
         return out.reshape(n_tiles * tile, k)[:r].reshape(shape)
 
-    values = jax.lax.bitcast_convert_type(gather(lows), jnp.float32)
-    return values, gather(firsts)
+    return gather(lows), None if unique else gather(firsts)
 
 
 def _squared_norm(d: jax.Array) -> jax.Array:
@@ -257,18 +308,20 @@ def dense_candidates(
     C nearest there. Every node outside a block of half-width j cells is
     more than j cell sides away, so the block's answer is exact when its
     C-th distance is below that (or the block holds every node) and no two
-    of its first C + 1 distances tie. The nodes this leaves unsettled
-    (sparse outliers next to dense regions, regions denser than the
-    average) get a second pass on the same grid with 4 M slots and blocks
-    up to twice as wide, in chunks of 32 nodes, only as many as needed
-    (above 4096 nodes; below, the full search takes them).
+    of its first C + 1 distances tie (`smallest_k_packed` selects them,
+    and its `distinct` flag is stricter than no tie). The nodes this
+    leaves unsettled (sparse outliers next to dense regions, regions
+    denser than the average) get a second pass on the same grid with 4 M
+    slots and blocks up to twice as wide, in chunks of 32 nodes, only as
+    many as needed (above 4096 nodes; below, the full search takes them).
     What remains (ties; clusters of more than 4 M nodes within a few
     cells) is searched in full, in chunks of 32 rows. Uniform and
     corridor sampling leave a handful of ties at N = 1e3 to 1e5; a tight
     cluster of thousands of nodes leaves thousands, and the full search
     grows as N^2: `full_search_rows` bounds it, and the nodes beyond the
     bound keep the C nearest of the nodes their block read (true
-    neighbours, not necessarily the nearest) with `exact` False.
+    neighbours, not necessarily the nearest; ascending up to the low bits
+    of `smallest_k_packed`) with `exact` False.
 
     Args:
       xy: [N, 2] node positions.
@@ -404,17 +457,17 @@ def _block_rows(xy, valid, grid: _BlockGrid, rows, c, m, j_max):
     d2 = _squared_norm(xy[rows][:, None, :] - xy_pad[cand])
     usable = member & (cand != rows[:, None]) & valid[rows][:, None]
     d2 = jnp.where(usable, d2, jnp.inf)
-    near, pick = smallest_k(d2, c + 1)
+    # Distinct: no two of the first C + 1 distances tie.
+    near, pick, distinct = smallest_k_packed(d2, c)
     idx = jnp.take_along_axis(cand, pick, 1)
     present = jnp.isfinite(near)
-    tie = jnp.any((near[:, 1:] == near[:, :-1]) & present[:, 1:], axis=1)
     reach = half.astype(jnp.float32) * grid.cell_side * (1.0 - 1e-4)
     covered = jnp.sqrt(near[:, c - 1]) < reach
     n_valid = jnp.sum(valid, dtype=jnp.int32)
-    exact = (j > 0) & ~tie & (covered | (total == n_valid))
+    exact = (j > 0) & distinct & (covered | (total == n_valid))
     return (
-        jnp.where(present[:, :c], idx[:, :c], n).astype(jnp.int32),
-        jnp.where(present[:, :c], jnp.sqrt(near[:, :c]), jnp.inf),
+        jnp.where(present, idx, n).astype(jnp.int32),
+        jnp.where(present, jnp.sqrt(near), jnp.inf),
         exact,
     )
 

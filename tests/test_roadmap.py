@@ -44,6 +44,52 @@ def test_smallest_k_rejects_k_out_of_range():
         roadmap.smallest_k(jnp.zeros((2, 4)), 5)
 
 
+@pytest.mark.parametrize(
+    ("shape", "k"), [((3, 40, 72), 20), ((400, 288), 20), ((60, 12), 11)]
+)
+def test_smallest_k_packed_is_exact_where_distinct(shape, k):
+    # Squared distances with inf entries. In a third of the rows the k-th
+    # and (k+1)-th smallest are made to differ in the last bit only, in
+    # another third the two smallest (where finite): the packed keys cannot
+    # order those, so those rows must not be `distinct`; every distinct row
+    # is the stable argsort's.
+    rng = np.random.default_rng(shape[-1])
+    x = (rng.uniform(0, 100, size=shape) ** 2).astype(np.float32)
+    x[rng.random(shape) < 0.1] = np.inf
+    rows = x.reshape(-1, shape[-1])
+    order = np.argsort(rows, axis=-1, kind="stable")
+    third = len(rows) // 3
+    tied = np.zeros(len(rows), bool)
+    for r, (a, b) in [
+        (np.arange(third), (k - 1, k)),
+        (third + np.arange(third), (0, 1)),
+    ]:
+        r = r[np.isfinite(rows[r, order[r, b]])]
+        # One ulp away, in the last bit: the same truncated bits.
+        rows[r, order[r, b]] = (rows[r, order[r, a]].view(np.int32) ^ 1).view(
+            np.float32
+        )
+        tied[r] = True
+    values, indices, distinct = jax.jit(
+        roadmap.smallest_k_packed, static_argnums=1
+    )(jnp.asarray(x), k)
+    values, indices, distinct = (
+        np.asarray(a).reshape(len(rows), -1)
+        for a in (values, indices, distinct)
+    )
+    distinct = distinct[:, 0]
+    assert tied.mean() > 0.3
+    assert not distinct[tied].any()
+    assert distinct[2 * third :].mean() > 0.9
+    want = np.argsort(rows, axis=-1, kind="stable")[:, :k]
+    assert np.array_equal(indices[distinct], want[distinct])
+    assert np.array_equal(
+        values[distinct], np.take_along_axis(rows, want, axis=-1)[distinct]
+    )
+    # Every row, distinct or not: the entries named, at their own values.
+    assert np.array_equal(values, np.take_along_axis(rows, indices, axis=-1))
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_dense_candidates_equal_argsort(seed):
     rng = np.random.default_rng(seed)
@@ -134,7 +180,10 @@ def test_bounded_full_search_flags_what_it_leaves():
     true = np.linalg.norm(gap, axis=-1)
     np.testing.assert_allclose(dist[rest][present], true[present], rtol=1e-5)
     assert np.all(np.isinf(dist[rest][~present]))
-    assert np.all(dist[rest][:, 1:] >= dist[rest][:, :-1])
+    # Ascending up to the low bits the packed selection gives up (9 of the
+    # squared distance's 24 at the second pass's 288 slots).
+    d = dist[rest]
+    assert np.all(d[:, 1:] >= d[:, :-1] * (1 - 2.0**-14))
     assert not np.array_equal(idx[rest], ref_i[rest])
     # Unbounded, every row is exact.
     idx_all, _, exact_all = f(jnp.asarray(xy), jnp.asarray(valid), c)
