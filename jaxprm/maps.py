@@ -378,6 +378,18 @@ def map_fingerprint(grid_map: GridMap) -> jax.Array:
     return jax.lax.bitcast_convert_type(jnp.stack([first, second]), jnp.uint32)
 
 
+def round_product(p: jax.Array) -> jax.Array:
+    """p, a float32 product, rounded before anything is added to it.
+
+    XLA on CPU contracts a product that feeds an addition into one fused
+    multiply-add (one rounding instead of two) in some fusions and not in
+    others; `optimization_barrier` does not stop it. A maximum with
+    -FLT_MAX leaves every finite product unchanged and does: the sum of
+    rounded products then has numpy's float32 bits in every batch shape.
+    """
+    return jnp.maximum(p, -jnp.finfo(jnp.float32).max)
+
+
 def safe_norm(v: jax.Array, axis: int = -1) -> jax.Array:
     """Euclidean norm whose gradient is finite (zero) at v = 0."""
     sq = jnp.sum(v * v, axis=axis)

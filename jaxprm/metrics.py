@@ -26,7 +26,7 @@ import jax
 import jax.numpy as jnp
 
 from .collision import clearance_lower_bound
-from .maps import GridMap
+from .maps import GridMap, round_product
 
 # Segments no longer than this (metres) count as zero-length: their heading
 # is undefined and they are skipped by the angular metrics.
@@ -95,10 +95,9 @@ def _ordered_sum(x: jax.Array) -> jax.Array:
 def _norm(delta: jax.Array) -> jax.Array:
     """|delta| of [..., 2], zero gradient at 0, the same bits in any batch.
 
-    The squares are rounded before they are added (the barrier keeps XLA
-    from fusing them into a multiply-add in some shapes only).
+    The squares are rounded before they are added (`maps.round_product`).
     """
-    sq = jax.lax.optimization_barrier(delta * delta)
+    sq = round_product(delta * delta)
     sq = sq[..., 0] + sq[..., 1]
     nonzero = sq > 0
     return jnp.where(nonzero, jnp.sqrt(jnp.where(nonzero, sq, 1.0)), 0.0)
@@ -144,9 +143,8 @@ def _turns(pts: jax.Array, count: jax.Array):
     a = delta[prev_c]
     b = delta
     # Products rounded before they are combined, as in `_norm`.
-    barrier = jax.lax.optimization_barrier
-    ab = barrier(a * b)
-    ab_swap = barrier(a * b[:, ::-1])
+    ab = round_product(a * b)
+    ab_swap = round_product(a * b[:, ::-1])
     cross = ab_swap[:, 0] - ab_swap[:, 1]
     dot = ab[:, 0] + ab[:, 1]
     # Where no turn is measured both may be zero; atan2(0, 0) is 0 anyway,

@@ -39,7 +39,7 @@ import jax
 import jax.numpy as jnp
 
 from .collision import CollisionField, certify_segments, collision_field
-from .maps import GridMap, sdf_at
+from .maps import GridMap, round_product, sdf_at
 from .search import _compact, _cumsum
 
 
@@ -232,23 +232,21 @@ def _row_minima(keys: jax.Array, k: int, *, unique: bool):
 
 
 def _squared_norm(d: jax.Array) -> jax.Array:
-    """dx * dx + dy * dy of [..., 2] as a reduction.
+    """dx * dx + dy * dy of [..., 2], with numpy's float32 bits.
 
-    XLA on CPU may fuse `a * a + b * b` into a multiply-add, in some
-    fusions and not others; the reduction form is rounded as plain float32
-    arithmetic (numpy's) here, so every search path gets the same bits.
+    Every search path gets the same bits (see `maps.round_product`).
     """
-    return jnp.sum(d * d, axis=-1)
+    squares = round_product(d * d)
+    return squares[..., 0] + squares[..., 1]
 
 
 def segment_length(a: jax.Array, b: jax.Array) -> jax.Array:
     """|b - a| of [..., 2] points, with the same bits in every batch shape.
 
-    The squares are rounded before they are added: the barrier keeps XLA
-    from contracting them into a multiply-add in some batch shapes and not
-    in others, so an edge weight does not depend on how a batch is split.
+    The squares are rounded before they are added (`maps.round_product`),
+    so an edge weight does not depend on how a batch is split.
     """
-    squares = jax.lax.optimization_barrier((b - a) * (b - a))
+    squares = round_product((b - a) * (b - a))
     return jnp.sqrt(squares[..., 0] + squares[..., 1])
 
 

@@ -360,3 +360,18 @@ def test_paired_certificate_overflow_is_flagged_and_rejects():
     checked = np.cumsum(own.reshape(-1)).reshape(own.shape) <= capacity
     assert free[own & ~checked].sum() == 0
     assert free.sum() > 0
+
+
+def test_lengths_and_squared_distances_have_numpys_bits():
+    # XLA on CPU contracts a * a + b * b into a fused multiply-add in some
+    # fusions; the rounded products must keep plain float32 arithmetic in a
+    # large vmapped, fused computation as well.
+    rng = np.random.default_rng(3)
+    a = rng.uniform(0, 200, (16, 500, 10, 2)).astype(np.float32)
+    b = rng.uniform(0, 200, (16, 500, 10, 2)).astype(np.float32)
+    d = b - a
+    d2 = d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]
+    length = jax.jit(jax.vmap(lambda p, q: roadmap.segment_length(p, q) + 1))
+    assert np.array_equal(np.asarray(length(a, b)), np.sqrt(d2) + np.float32(1))
+    square = jax.jit(jax.vmap(lambda v: roadmap._squared_norm(v) * 2))
+    assert np.array_equal(np.asarray(square(d)), d2 * np.float32(2))
