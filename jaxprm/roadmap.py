@@ -677,6 +677,37 @@ def table_segments(xy: jax.Array, nbr: jax.Array):
     return a, b, segment_length(a, b)
 
 
+# Largest N whose tables are paired through a bitmap of the listed pairs
+# (N * ceil(N / 32) words: 2 MiB per roadmap at this N); above, by reading
+# each neighbour's row (`mirror_slots`).
+_PAIR_BITMAP_MAX_NODES = 4096
+
+
+def _pair_bits(nbr: jax.Array, keep: jax.Array) -> jax.Array:
+    """[N, ceil(N / 32)] uint32, bit j of row i set where row i of the
+    table lists j in a slot where `keep` holds (rows list distinct nodes).
+    """
+    n, k = nbr.shape
+    words = -(-n // 32)
+    rows = jnp.broadcast_to(jnp.arange(n, dtype=jnp.int32)[:, None], (n, k))
+    col = jnp.where(keep & (nbr < n), nbr, 32 * words)  # past the row: dropped
+    bit = jnp.left_shift(jnp.uint32(1), (col & 31).astype(jnp.uint32))
+    # Distinct bits, so adding them sets them.
+    return (
+        jnp.zeros((n, words), jnp.uint32)
+        .at[rows, col >> 5]
+        .add(bit, mode="drop")
+    )
+
+
+def _listed_back(bits: jax.Array, nbr: jax.Array) -> jax.Array:
+    """[N, K] bool: slot (i, s) is present and `bits` row nbr[i, s] has i."""
+    n = nbr.shape[0]
+    me = jnp.arange(n, dtype=jnp.int32)[:, None]
+    word = bits[jnp.minimum(nbr, n - 1), me >> 5]
+    return (((word >> (me & 31).astype(jnp.uint32)) & 1) == 1) & (nbr < n)
+
+
 def mirror_slots(nbr: jax.Array):
     """Where a neighbour table lists a pair from both ends.
 
@@ -745,7 +776,11 @@ def certify_table(
         )  # fmt: skip
         return check.free.reshape(n, k), length.reshape(n, k), check
     p = max(1, min(pair_capacity, e))
-    mutual, back = mirror_slots(nbr)
+    by_bits = n <= _PAIR_BITMAP_MAX_NODES
+    if by_bits:
+        mutual = _listed_back(_pair_bits(nbr, jnp.ones((n, k), bool)), nbr)
+    else:
+        mutual, back = mirror_slots(nbr)
     twin = (mutual & (nbr < jnp.arange(n)[:, None])).reshape(-1)
     own = present & ~twin
     slots = _compact(own, p, e)
@@ -757,7 +792,10 @@ def certify_table(
     free = jnp.zeros((e,), bool).at[slots].set(check.free, mode="drop")
     free = free.reshape(n, k)
     # A twin takes the verdict of its pair's slot in the lower row.
-    twin_free = free[jnp.minimum(nbr, n - 1), back]
+    if by_bits:
+        twin_free = _listed_back(_pair_bits(nbr, free), nbr)
+    else:
+        twin_free = free[jnp.minimum(nbr, n - 1), back]
     free = jnp.where(twin.reshape(n, k), twin_free, free)
     overflow = check.overflow | (jnp.sum(own, dtype=jnp.int32) > p)
     return (
@@ -853,9 +891,12 @@ def count_undirected(nbr: jax.Array, weight: jax.Array) -> jax.Array:
     """Number of distinct undirected edges with finite weight."""
     n = nbr.shape[0]
     ok = jnp.isfinite(weight) & (nbr < n)
-    listed, back = mirror_slots(nbr)
     # Mutual: the neighbour lists this node too, with a finite weight.
-    mutual = listed & ok[jnp.minimum(nbr, n - 1), back]
+    if n <= _PAIR_BITMAP_MAX_NODES:
+        mutual = _listed_back(_pair_bits(nbr, ok), nbr)
+    else:
+        listed, back = mirror_slots(nbr)
+        mutual = listed & ok[jnp.minimum(nbr, n - 1), back]
     # A mutual pair is listed twice; count it once, from its smaller end.
     dup = ok & mutual & (nbr < jnp.arange(n)[:, None])
     return jnp.sum(ok, dtype=jnp.int32) - jnp.sum(dup, dtype=jnp.int32)

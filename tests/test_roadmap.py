@@ -1,5 +1,7 @@
 """Neighbour search, dynamic k and Eq. 1 scoring against numpy."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -313,6 +315,10 @@ def test_mirror_slots_match_brute_force():
     _, _, _, cand = _pair_problem(0)
     nbr = np.asarray(cand)
     mutual, back = (np.asarray(x) for x in roadmap.mirror_slots(cand))
+    # The bitmap of the pairs a random half of the slots list.
+    keep = np.random.default_rng(5).random(nbr.shape) < 0.5
+    bits = roadmap._pair_bits(cand, jnp.asarray(keep))
+    kept_back = np.asarray(roadmap._listed_back(bits, cand))
     n = nbr.shape[0]
     for i in range(n):
         for s, j in enumerate(nbr[i]):
@@ -320,18 +326,47 @@ def test_mirror_slots_match_brute_force():
             assert mutual[i, s] == lists
             if lists:
                 assert nbr[j, back[i, s]] == i
+            kept = j < n and i in nbr[j][keep[j]]
+            assert kept_back[i, s] == kept
+    assert 0 < kept_back.sum() < mutual.sum()
 
 
-@pytest.mark.parametrize("seed", range(3))
-def test_paired_certificate_is_each_slots_own(seed):
+@pytest.mark.parametrize("by_bits", [True, False])
+def test_count_undirected_against_a_set_of_pairs(by_bits, monkeypatch):
+    if not by_bits:
+        monkeypatch.setattr(roadmap, "_PAIR_BITMAP_MAX_NODES", 0)
+    _, _, _, cand = _pair_problem(2)
+    nbr = np.asarray(cand)
+    n = nbr.shape[0]
+    rng = np.random.default_rng(6)
+    weight = np.where(rng.random(nbr.shape) < 0.7, 1.0, np.inf)
+    weight = np.where(nbr < n, weight, np.inf).astype(np.float32)
+    pairs = {
+        (min(i, j), max(i, j))
+        for i in range(n)
+        for s, j in enumerate(nbr[i])
+        if np.isfinite(weight[i, s])
+    }
+    count = jax.jit(roadmap.count_undirected)(cand, jnp.asarray(weight))
+    assert int(count) == len(pairs)
+
+
+@pytest.mark.parametrize(
+    ("seed", "by_bits"), [(0, True), (1, True), (2, False)]
+)
+def test_paired_certificate_is_each_slots_own(seed, by_bits, monkeypatch):
     """Certified once per pair, every slot gets the verdict of its own
     check from the lower-index end: the unpaired check's verdict for that
-    slot, or for its mirror slot."""
+    slot, or for its mirror slot. Pairs found through the bitmap of the
+    listed pairs or by reading each neighbour's row."""
+    if not by_bits:
+        monkeypatch.setattr(roadmap, "_PAIR_BITMAP_MAX_NODES", 0)
     _, grid_map, xy, cand = _pair_problem(seed)
     free0, length0, _ = _CERTIFY(grid_map, xy, cand, 0.3, **_KW)
-    free1, length1, check = _CERTIFY(
-        grid_map, xy, cand, 0.3, pair_capacity=2400, **_KW
+    paired = jax.jit(
+        functools.partial(roadmap.certify_table, pair_capacity=2400, **_KW)
     )
+    free1, length1, check = paired(grid_map, xy, cand, 0.3)
     assert not bool(check.overflow)
     nbr = np.asarray(cand)
     free0, free1 = np.asarray(free0), np.asarray(free1)
