@@ -37,6 +37,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .collision import CollisionField, certify_segments, collision_field
 from .maps import GridMap, round_product, sdf_at
@@ -685,12 +686,19 @@ _PAIR_BITMAP_MAX_NODES = 4096
 
 def _pair_bits(nbr: jax.Array, keep: jax.Array) -> jax.Array:
     """[N, ceil(N / 32)] uint32, bit j of row i set where row i of the
-    table lists j in a slot where `keep` holds (rows list distinct nodes).
+    table lists j in a slot where `keep` holds.
     """
     n, k = nbr.shape
     words = -(-n // 32)
+    # A node that a row lists again in a kept slot is set once.
+    earlier = jnp.asarray(np.tril(np.ones((1, k, k), bool), -1))  # t < s
+    again = jnp.any(
+        (nbr[:, :, None] == nbr[:, None, :]) & keep[:, None, :] & earlier,
+        axis=-1,
+    )
+    keep = keep & ~again & (nbr < n)
     rows = jnp.broadcast_to(jnp.arange(n, dtype=jnp.int32)[:, None], (n, k))
-    col = jnp.where(keep & (nbr < n), nbr, 32 * words)  # past the row: dropped
+    col = jnp.where(keep, nbr, 32 * words)  # past the row: dropped
     bit = jnp.left_shift(jnp.uint32(1), (col & 31).astype(jnp.uint32))
     # Distinct bits, so adding them sets them.
     return (

@@ -331,6 +331,14 @@ def test_mirror_slots_match_brute_force():
     assert 0 < kept_back.sum() < mutual.sum()
 
 
+def test_pair_bits_count_a_node_listed_twice_once():
+    # Adding the bit of a node listed twice would set the next node's bit.
+    nbr = jnp.asarray([[1, 1, 3], [0, 2, 4], [4, 4, 4], [0, 0, 4]], jnp.int32)
+    keep = jnp.asarray([[True, True, False]] + [[True] * 3] * 3)
+    bits = np.asarray(roadmap._pair_bits(nbr, keep))[:, 0]
+    assert bits.tolist() == [0b0010, 0b0101, 0, 0b0001]
+
+
 @pytest.mark.parametrize("by_bits", [True, False])
 def test_count_undirected_against_a_set_of_pairs(by_bits, monkeypatch):
     if not by_bits:
