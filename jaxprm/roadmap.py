@@ -568,7 +568,7 @@ def _grid_level(xy, valid, n_candidates, cell, table, capacity):
     self_or_absent = (cand == jnp.arange(n)[:, None]) | (cand == n)
     xy_pad = jnp.concatenate([xy, jnp.zeros((1, 2), xy.dtype)])
     diff = xy_pad[cand] - xy[:, None, :]
-    d2 = jnp.where(self_or_absent, jnp.inf, jnp.sum(diff * diff, axis=-1))
+    d2 = jnp.where(self_or_absent, jnp.inf, _squared_norm(diff))
     d2 = jnp.where(valid[:, None], d2, jnp.inf)
     near, pick = smallest_k(d2, n_candidates)
     idx = jnp.take_along_axis(cand, pick, axis=1)
