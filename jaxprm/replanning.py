@@ -85,6 +85,8 @@ _FREED_TRIES = 4
 _CHANGE_BLOCK = 4
 # The vmap axis of a chunk of replans (a chunk-wide choice of re-check).
 _BATCH_AXIS = "replan_batch"
+# Near edge slots re-certified per round of the local re-check.
+_RECHECK_ROUND = 128
 # Smallest batch that re-checks locally by default (`ReplanConfig`): the
 # map comparison and fingerprints are paid once per call, the savings per
 # problem (`experiments/ab_compare.py --replan`, 2-core CPU, ms a replan
@@ -250,35 +252,59 @@ def _recheck_edges(
 ):
     """Re-certifies and re-weighs only the kept slots near a change.
 
+    The near slots (at most `capacity`) are certified in rounds of
+    `_RECHECK_ROUND`, as many as the roadmap of the batch with the most
+    needs (one count for the whole batch, so the loop is not masked per
+    problem): a small change costs one round, not the whole capacity.
+
     Returns:
       (weight [N, K] float32, inf where absent or blocked; overflow []).
     """
     n, k = nbr.shape
     e = n * k
-    slots = search._compact((keep & near).reshape(-1), capacity, e)
-    slot_c = jnp.minimum(slots, e - 1)
-    rows = slot_c // k
-    cols = nbr.reshape(-1)[slot_c]
-    a = xy[rows]
-    b = xy[jnp.minimum(cols, n - 1)]
+    near_slots = (keep & near).reshape(-1)
+    size = min(_RECHECK_ROUND, capacity)
+    n_rounds = -(-capacity // size)
+    slots = search._compact(near_slots, n_rounds * size, e)
+    count = jnp.sum(near_slots, dtype=jnp.int32)
+    rounds = jax.lax.pmax(
+        jnp.minimum((count + size - 1) // size, n_rounds), _BATCH_AXIS
+    )
     # The lengths of the whole table, as a full pass computes them: XLA may
     # round a gathered subset's arithmetic differently.
-    length = roadmap.table_segments(xy, nbr)[2][slot_c]
-    present = (slots < e) & (length > 1e-3 * grid_map.resolution)
-    check = certify_segments(
-        grid_map,
-        a,
-        b,
-        p.radius,
-        buffer_size=_buffer_size(cfg, capacity),
-        active=present,
-        **certify,
+    table_length = roadmap.table_segments(xy, nbr)[2]
+
+    def one_round(i, state):
+        fresh, overflow = state
+        part = jax.lax.dynamic_slice(slots, (i * size,), (size,))
+        slot_c = jnp.minimum(part, e - 1)
+        rows = slot_c // k
+        cols = nbr.reshape(-1)[slot_c]
+        length = table_length[slot_c]
+        present = (part < e) & (length > 1e-3 * grid_map.resolution)
+        check = certify_segments(
+            grid_map,
+            xy[rows],
+            xy[jnp.minimum(cols, n - 1)],
+            p.radius,
+            buffer_size=size,
+            active=present,
+            **certify,
+        )
+        w = roadmap.slot_weights(grid_map, xy, rows, cols, length, p.mu)
+        w = jnp.where(check.free, w, jnp.inf)
+        fresh = jax.lax.dynamic_update_slice(fresh, w, (i * size,))
+        return fresh, overflow | check.overflow
+
+    fresh, overflow = jax.lax.fori_loop(
+        0,
+        rounds,
+        one_round,
+        (jnp.full((n_rounds * size,), jnp.inf), jnp.array(False)),
     )
-    fresh = roadmap.slot_weights(grid_map, xy, rows, cols, length, p.mu)
-    fresh = jnp.where(check.free, fresh, jnp.inf)
     weight = jnp.where(keep & ~near, old_weight, jnp.inf).reshape(-1)
     weight = weight.at[slots].set(fresh, mode="drop")
-    return weight.reshape(n, k), check.overflow
+    return weight.reshape(n, k), overflow
 
 
 def _freed_blocks(previous_map, grid_map):

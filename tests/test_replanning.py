@@ -19,6 +19,7 @@ from jaxprm import (
     replan_batch,
     search,
 )
+from jaxprm import replanning
 from jaxprm.replanning import LOCAL_RECHECK_BATCH, _replan_jit
 
 START, GOAL = (2.0, 2.0), (27.0, 17.0)
@@ -333,6 +334,11 @@ def test_local_recheck_equals_full_recheck(scene):
         assert not np.asarray(full.local_recheck).any()
         rechecked = np.asarray(local.rechecked_edges)
         assert (rechecked > 0).all() and (rechecked < share * slots).all()
+        if share > 0.5:
+            # Several rounds of the local pass, as many as the roadmap
+            # with the most near edges needs, in every roadmap.
+            assert rechecked.max() > 2 * replanning._RECHECK_ROUND
+            assert len(set(rechecked.tolist())) > 1
         assert (np.asarray(full.rechecked_edges) > rechecked).all()
         _same_roadmaps(local.roadmap, full.roadmap)
         for name in ("blocked_edges", "repaired_nodes", "sweeps"):
