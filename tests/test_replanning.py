@@ -17,9 +17,9 @@ from jaxprm import (
     plan_batch,
     replan,
     replan_batch,
+    replanning,
     search,
 )
-from jaxprm import replanning
 from jaxprm.replanning import LOCAL_RECHECK_BATCH, _replan_jit
 
 START, GOAL = (2.0, 2.0), (27.0, 17.0)
