@@ -421,8 +421,12 @@ def test_chunked_replan_equals_one_vmap(scene):
     chunk."""
     big = 256
     ends = ([START] * big, [GOAL] * big)
-    keys = jax.random.split(jax.random.key(7), big)
-    first = plan_batch(scene["map"], *ends, keys, CONFIG.planner, radius=RADIUS)
+    # The scene's B roadmaps over and over (no plan of 256 to compile); the
+    # replans' repair samples differ by key.
+    roadmaps = jax.tree.map(
+        lambda x: np.tile(x, (big // B,) + (1,) * (np.ndim(x) - 1)),
+        scene["first"].roadmap,
+    )
     # The last roadmap was certified on another map: its chunk re-checks
     # every edge, the other chunks only those near the change.
     mixed = [scene["map"]] * (big - 1) + [scene["far"]]
@@ -432,7 +436,7 @@ def test_chunked_replan_equals_one_vmap(scene):
     keys = jax.random.split(jax.random.key(8), big)
     out, whole = (
         replan_batch(
-            first.roadmap,
+            roadmaps,
             scene["new"],
             *ends,
             keys,

@@ -19,11 +19,11 @@ from jaxprm.sweep import KEY_COLUMN, RUN_COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# Runs in a fresh interpreter with 4 emulated CPU devices: plans 7 smoothed
-# problems (not a multiple of 4) on one device (in 4 chunks of 2) and sharded
-# over four (2 problems each, one chunk), with one replicated map and with a
-# list of maps (split with the batch), and compares every result field bit
-# for bit.
+# Runs in a fresh interpreter with 4 emulated CPU devices: plans 7 problems
+# (not a multiple of 4) on one device (in 4 chunks of 2) and sharded over
+# four (2 problems each, one chunk), with one replicated map (shortcut paths)
+# and with a list of maps split with the batch (smoothed paths), and compares
+# every result field bit for bit.
 SHARDED_SCRIPT = textwrap.dedent(
     """
     import jax, numpy as np
@@ -33,7 +33,6 @@ SHARDED_SCRIPT = textwrap.dedent(
     assert len(jax.devices()) == 4, jax.devices()
     (one_map, other), starts, goals, keys, radius = seven_problems()
     b = len(starts)
-    cfg = PlannerConfig(n_nodes=64, k_max=6, method="prm", batch_chunk=2)
 
     def same(a, b):
         fields = []
@@ -49,7 +48,11 @@ SHARDED_SCRIPT = textwrap.dedent(
                     fields.append(name)
         assert not fields, fields
 
-    for maps in (one_map, [one_map, other] * 3 + [other]):
+    for maps, smoothing in (
+        (one_map, "none"), ([one_map, other] * 3 + [other], "gradient")
+    ):
+        cfg = PlannerConfig(n_nodes=64, k_max=6, method="prm", batch_chunk=2,
+                            smoothing=smoothing)
         single = plan_batch(maps, starts, goals, keys, cfg, radius=radius,
                             mesh=jax.devices()[:1])
         sharded = plan_batch(maps, starts, goals, keys, cfg, radius=radius)
