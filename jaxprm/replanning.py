@@ -250,9 +250,9 @@ def _near_change(table, grid_map, xy, nbr, margin):
 def _recheck_edges(
     grid_map, xy, nbr, old_weight, keep, near, p, cfg, capacity, certify
 ):
-    """Re-certifies and re-weighs only the kept slots near a change.
+    """Re-certifies and re-weighs only the kept slots where `near` holds.
 
-    The near slots (at most `capacity`) are certified in rounds of
+    Those slots (at most `capacity`) are certified in rounds of
     `_RECHECK_ROUND`, as many as the roadmap of the batch with the most
     needs (one count for the whole batch, so the loop is not masked per
     problem): a small change costs one round, not the whole capacity.
@@ -534,19 +534,16 @@ def _replan_one(
             & (p.mu == rm.mu)
         )
         fits = same & (n_near <= capacity)
-        # One choice for the whole chunk: a cond inside vmap would run both.
+        # One choice for the whole chunk.
         use_local = jax.lax.pmin(fits.astype(jnp.int32), _BATCH_AXIS) > 0
-
-        def local_check():
-            w, overflow = _recheck_edges(
-                grid_map, xy, old_nbr, rm.weight, keep, near, p, cfg,
-                capacity, certify,
-            )  # fmt: skip
-            return w, overflow, n_near
-
-        weight, edge_overflow, rechecked = jax.lax.cond(
-            use_local, local_check, full_check
-        )
+        # Otherwise every kept edge, by the same rounds (a `lax.cond`
+        # between the two passes cost more than it saved).
+        recheck = jnp.where(use_local, near, True)
+        weight, edge_overflow = _recheck_edges(
+            grid_map, xy, old_nbr, rm.weight, keep, recheck, p, cfg,
+            n * k_max, certify,
+        )  # fmt: skip
+        rechecked = jnp.sum(keep & recheck, dtype=jnp.int32)
     else:
         use_local = jnp.array(False)
         weight, edge_overflow, rechecked = full_check()
