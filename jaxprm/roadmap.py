@@ -716,6 +716,17 @@ def _listed_back(bits: jax.Array, nbr: jax.Array) -> jax.Array:
     return (((word >> (me & 31).astype(jnp.uint32)) & 1) == 1) & (nbr < n)
 
 
+def _listed_back_where(nbr: jax.Array, flag: jax.Array) -> jax.Array:
+    """[N, K] bool: slot (i, s) is present and node nbr[i, s] lists i in a
+    slot where `flag` holds (a bitmap of the pairs up to
+    `_PAIR_BITMAP_MAX_NODES`, else by reading the neighbour's row)."""
+    n = nbr.shape[0]
+    if n <= _PAIR_BITMAP_MAX_NODES:
+        return _listed_back(_pair_bits(nbr, flag), nbr)
+    listed, back = mirror_slots(nbr)
+    return listed & flag[jnp.minimum(nbr, n - 1), back]
+
+
 def mirror_slots(nbr: jax.Array):
     """Where a neighbour table lists a pair from both ends.
 
@@ -784,11 +795,7 @@ def certify_table(
         )  # fmt: skip
         return check.free.reshape(n, k), length.reshape(n, k), check
     p = max(1, min(pair_capacity, e))
-    by_bits = n <= _PAIR_BITMAP_MAX_NODES
-    if by_bits:
-        mutual = _listed_back(_pair_bits(nbr, jnp.ones((n, k), bool)), nbr)
-    else:
-        mutual, back = mirror_slots(nbr)
+    mutual = _listed_back_where(nbr, jnp.ones((n, k), bool))
     twin = (mutual & (nbr < jnp.arange(n)[:, None])).reshape(-1)
     own = present & ~twin
     slots = _compact(own, p, e)
@@ -800,10 +807,7 @@ def certify_table(
     free = jnp.zeros((e,), bool).at[slots].set(check.free, mode="drop")
     free = free.reshape(n, k)
     # A twin takes the verdict of its pair's slot in the lower row.
-    if by_bits:
-        twin_free = _listed_back(_pair_bits(nbr, free), nbr)
-    else:
-        twin_free = free[jnp.minimum(nbr, n - 1), back]
+    twin_free = _listed_back_where(nbr, free)
     free = jnp.where(twin.reshape(n, k), twin_free, free)
     overflow = check.overflow | (jnp.sum(own, dtype=jnp.int32) > p)
     return (
@@ -900,11 +904,7 @@ def count_undirected(nbr: jax.Array, weight: jax.Array) -> jax.Array:
     n = nbr.shape[0]
     ok = jnp.isfinite(weight) & (nbr < n)
     # Mutual: the neighbour lists this node too, with a finite weight.
-    if n <= _PAIR_BITMAP_MAX_NODES:
-        mutual = _listed_back(_pair_bits(nbr, ok), nbr)
-    else:
-        listed, back = mirror_slots(nbr)
-        mutual = listed & ok[jnp.minimum(nbr, n - 1), back]
+    mutual = _listed_back_where(nbr, ok)
     # A mutual pair is listed twice; count it once, from its smaller end.
     dup = ok & mutual & (nbr < jnp.arange(n)[:, None])
     return jnp.sum(ok, dtype=jnp.int32) - jnp.sum(dup, dtype=jnp.int32)
