@@ -16,8 +16,9 @@ canonical loop::
 How it runs fast on a CPU. Each node pulls from a symmetric table: its own
 K slots plus the slots of the edges other nodes list towards it (a reverse
 table built once per call by one integer sort, with an exact overflow list
-for the rare node that has more in-edges than the table holds). A sweep is
-then gathers only, no scatter. The nodes are visited in blocks of 16, in
+for the rare node that has more in-edges than the table holds; only those
+nodes are gathered for the extra in-edges, 16 at a time). A sweep is then
+gathers only, no scatter, beyond those few nodes. The nodes are visited in blocks of 16, in
 order of decreasing priority (the heuristic by default: far from the target
 first; by index without one), in the same order every sweep, each block
 reading the costs the blocks before it just wrote (block Gauss-Seidel): a
@@ -108,6 +109,10 @@ class Path(NamedTuple):
 
 # Nodes per block of the Gauss-Seidel sweep: blocks = ceil(N / this).
 _BLOCK_NODES = 16
+# Positions per chunk of the in-edge layers beyond the pull table: only the
+# few nodes with more in-edges than the table holds are gathered, this many
+# at a time (a roadmap of N = 1000, K = 10 has none or one or two).
+_LAYER_ROWS = 16
 
 
 class _Table(NamedTuple):
@@ -122,6 +127,8 @@ class _Table(NamedTuple):
     edge_orig: jax.Array  # source position, source node index,
     edge_weight: jax.Array  # weight (the last entry is "none")
     layers: jax.Array  # [] int32 layers of in-edges beyond the table
+    crowded: jax.Array  # [C] int32 positions with in-edges beyond it, then M
+    crowded_chunks: jax.Array  # [] int32 chunks of _LAYER_ROWS among them
 
 
 def _sort_order(key: jax.Array, bound: int) -> jax.Array:
@@ -206,6 +213,10 @@ def _pull_table(nbr, weight, order, m, reverse_width):
     w = jnp.concatenate([fwd_w, table_rows[1]], axis=1)
     max_in = jnp.max(n_in)
     layers = jnp.maximum(max_in - 1, 0) // reverse_width
+    beyond = n_in > reverse_width
+    n_chunks = -(-m // _LAYER_ROWS)
+    crowded = _compact(beyond, n_chunks * _LAYER_ROWS, m)
+    crowded_chunks = -(-jnp.sum(beyond, dtype=jnp.int32) // _LAYER_ROWS)
     return _Table(
         src=pos_of[orig],
         orig=orig,
@@ -216,7 +227,25 @@ def _pull_table(nbr, weight, order, m, reverse_width):
         edge_orig=edge_orig,
         edge_weight=edge_weight,
         layers=layers.astype(jnp.int32),
+        crowded=crowded,
+        crowded_chunks=crowded_chunks,
     )
+
+
+def _layer_rows(table, layer, chunk, k, e):
+    """One chunk of the crowded positions and their in-edges of one layer.
+
+    Returns (rows [_LAYER_ROWS] int32 positions, M where none;
+    at [_LAYER_ROWS, K] int32 indices into the sorted in-edges of layer
+    `layer` + 1, K per layer, e where none).
+    """
+    rows = jax.lax.dynamic_slice(
+        table.crowded, (chunk * _LAYER_ROWS,), (_LAYER_ROWS,)
+    )
+    n_in = jnp.pad(table.n_in, (0, 1))[rows]
+    r = (layer + 1) * k + jnp.arange(k, dtype=jnp.int32)[None, :]
+    held = r < n_in[:, None]
+    return rows, jnp.where(held, table.first[rows][:, None] + r, e)
 
 
 def _in_edge_layer(first, n_in, edge_orig, edge_weight, layer, width, e):
@@ -295,6 +324,7 @@ def relax(
     table = _pull_table(nbr, weight, order, m, k)
     e = n * k
     h_pos = jnp.pad(prune_h[order], (0, m - n))
+    h_pad = jnp.pad(h_pos, (0, 1))
     pos_of = (
         jnp.zeros((n,), jnp.int32).at[order].set(jnp.arange(n, dtype=jnp.int32))
     )
@@ -320,14 +350,17 @@ def relax(
         return jax.lax.dynamic_update_slice(g, new, (start,))
 
     def relax_layer(layer, g, bound):
-        r = (layer + 1) * k + jnp.arange(k, dtype=jnp.int32)[None, :]
-        held = r < table.n_in[:, None]
-        at = jnp.where(held, table.first[:-1, None] + r, e)
-        pull = g[table.edge_src[at]] + table.edge_weight[at]
-        keep = pull + eta * h_pos[:, None] < bound
-        best = jnp.min(jnp.where(keep, pull, jnp.inf), axis=1)
-        new = jnp.minimum(best, g[:m])
-        return g.at[:m].set(new)
+        """One layer of the crowded positions' extra in-edges, all read
+        from the same g (a Jacobi step; each position is written once)."""
+
+        def chunk(c, g_out):
+            rows, at = _layer_rows(table, layer, c, k, e)
+            pull = g[table.edge_src[at]] + table.edge_weight[at]
+            keep = pull + eta * h_pad[rows][:, None] < bound
+            best = jnp.min(jnp.where(keep, pull, jnp.inf), axis=1)
+            return g_out.at[rows].min(best)
+
+        return jax.lax.fori_loop(0, table.crowded_chunks, chunk, g)
 
     def sweep(g):
         """One pass over all blocks, then over the extra in-edge layers."""
@@ -383,23 +416,31 @@ def _parents(g, table, src_pos, n, m, k, e):
     acyclic (w > 0), end at the source and cost at most g(v).
     """
     best, frm = _best_of(g[table.src] + table.weight, table.orig, n)
+    # One extra entry for the "none" position M of the crowded list.
+    best = jnp.pad(best, (0, 1), constant_values=jnp.inf)
+    frm = jnp.pad(frm, (0, 1), constant_values=n)
 
-    def layer(i, state):
+    def chunk(i, c, state):
         best, frm = state
-        r = (i + 1) * k + jnp.arange(k, dtype=jnp.int32)[None, :]
-        held = r < table.n_in[:, None]
-        at = jnp.where(held, table.first[:-1, None] + r, e)
+        rows, at = _layer_rows(table, i, c, k, e)
         b2, f2 = _best_of(
             g[table.edge_src[at]] + table.edge_weight[at],
             table.edge_orig[at],
             n,
         )
-        frm = jnp.where(
-            b2 < best, f2, jnp.where(b2 == best, jnp.minimum(frm, f2), frm)
+        b1, f1 = best[rows], frm[rows]
+        f1 = jnp.where(
+            b2 < b1, f2, jnp.where(b2 == b1, jnp.minimum(f1, f2), f1)
         )
-        return jnp.minimum(best, b2), frm
+        return best.at[rows].set(jnp.minimum(b1, b2)), frm.at[rows].set(f1)
+
+    def layer(i, state):
+        return jax.lax.fori_loop(
+            0, table.crowded_chunks, lambda c, s: chunk(i, c, s), state
+        )
 
     best, frm = jax.lax.fori_loop(0, table.layers, layer, (best, frm))
+    best, frm = best[:m], frm[:m]
     reached = jnp.isfinite(g[:m]) & jnp.isfinite(best)
     not_source = jnp.arange(m) != src_pos
     return jnp.where(reached & not_source, frm, n).astype(jnp.int32)

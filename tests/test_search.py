@@ -160,6 +160,60 @@ def test_eager_equals_jit():
     np.testing.assert_array_equal(eager.parent, jitted.parent)
 
 
+def smallest_index_parents(nbr, weight, cost, source):
+    """[N] the smallest-index u minimising cost[u] + w over every slot
+    joining u and v (both directions), in float32; N for the source and
+    unreached nodes."""
+    n = nbr.shape[0]
+    best = np.full(n, np.inf, np.float32)
+    parent = np.full(n, n, np.int64)
+    rows, cols = np.nonzero(nbr < n)
+    for u, j in zip(rows, cols, strict=True):
+        v, w = int(nbr[u, j]), np.float32(weight[u, j])
+        for a, b in ((u, v), (v, u)):
+            via = np.float32(cost[a]) + w
+            if via < best[b] or (via == best[b] and a < parent[b]):
+                best[b], parent[b] = via, a
+    parent[~np.isfinite(cost)] = n
+    parent[source] = n
+    return parent
+
+
+def test_many_crowded_nodes_give_dijkstra_costs_and_smallest_parents():
+    """More nodes with in-edges beyond the table than one chunk of the
+    extra layers holds (40 hubs, chunks of 16), in-degrees of 5 to 40:
+    Dijkstra's costs and the smallest-index parents."""
+    rng = np.random.default_rng(5)
+    n, k = 400, 4
+    nbr, weight = random_graph(rng, n=n, k=k, p_missing=0.1)
+    hubs = np.arange(0, n, 10)  # 40 hubs
+    assert len(hubs) > search._LAYER_ROWS
+    lister = np.setdiff1d(np.arange(n), hubs)
+    # Hub i is listed by about 9 i / 4 + 1 nodes: from 1 to 4 extra layers.
+    listed = hubs[
+        np.minimum(
+            rng.integers(0, 40, lister.size), np.arange(lister.size) % 40
+        )
+    ]
+    nbr[lister, 0] = listed
+    weight[lister, 0] = rng.uniform(0.1, 5.0, size=lister.size)
+    ref = scipy_costs(nbr, weight, 3)
+    res = jax.jit(search.relax, static_argnums=(2, 3))(
+        jnp.asarray(nbr), jnp.asarray(weight), 3, 1
+    )
+    in_degree = np.bincount(nbr[lister, 0], minlength=n)[hubs]
+    assert np.sum(in_degree > k) > search._LAYER_ROWS
+    assert in_degree.max() > 4 * k
+    got = np.asarray(res.cost, np.float64)
+    assert np.array_equal(np.isfinite(got), np.isfinite(ref))
+    fin = np.isfinite(ref)
+    np.testing.assert_allclose(got[fin], ref[fin], rtol=1e-5)
+    assert np.array_equal(
+        np.asarray(res.parent),
+        smallest_index_parents(nbr, weight, np.asarray(res.cost), 3),
+    )
+
+
 def test_hub_with_many_in_edges_and_a_visiting_order():
     """In-edges beyond the pull table's width (relaxed in extra layers) and
     a heuristic visiting order still give Dijkstra's costs and parents."""
