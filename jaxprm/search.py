@@ -13,21 +13,21 @@ canonical loop::
         for each block of nodes, in order:
             g[block] = min(g[block], relax_edges_into(block, g))
 
-How it runs fast on a CPU. Each node pulls from a symmetric table: its own
-K slots plus the slots of the edges other nodes list towards it (a reverse
-table built once per call by one integer sort, with an exact overflow list
-for the rare node that has more in-edges than the table holds; only those
-nodes are gathered for the extra in-edges, 16 at a time). A sweep is then
-gathers only, no scatter, beyond those few nodes. The nodes are visited in blocks of 16, in
+How it runs fast on a CPU. Each node pulls from a symmetric table: its own K
+slots plus the slots of the edges other nodes list towards it (a reverse table
+built once per call by one integer sort, with an exact overflow list for the
+rare node that has more in-edges than the table holds; only those nodes are
+gathered for the extra in-edges, 16 at a time). A sweep is then gathers only,
+no scatter, beyond those few nodes. The nodes are visited in blocks of 16, in
 order of decreasing priority (the heuristic by default: far from the target
-first; by index without one), in the same order every sweep, each block
-reading the costs the blocks before it just wrote (block Gauss-Seidel): a
-cost travels along many edges per sweep instead of one, so a few sweeps
-replace dozens. The block size stays 16 at every N: a cap on the number of
-blocks (64 once) made each block a Jacobi sweep over up to N / 64 nodes, and
-at N = 1e5 took over 500 sweeps instead of about 30. Sweeping backwards
-on alternate sweeps needed more sweeps on the reference problem, so every
-sweep runs forwards. With one block (N <= 16) this is the plain Jacobi sweep.
+first; by index without one), in the same order every sweep, each block reading
+the costs the blocks before it just wrote (block Gauss-Seidel): a cost travels
+along many edges per sweep instead of one, so a few sweeps replace dozens. The
+block size stays 16 at every N: a cap on the number of blocks (64 once) made
+each block a Jacobi sweep over up to N / 64 nodes, and at N = 1e5 took over 500
+sweeps instead of about 30. Sweeping backwards on alternate sweeps needed more
+sweeps on the reference problem, so every sweep runs forwards. With one block
+(N <= 16) this is the plain Jacobi sweep.
 
 After convergence each node's parent is the neighbour u minimising
 g(u) + w(u, v) (the smallest index on ties); with positive weights the
@@ -56,9 +56,10 @@ def _cumsum(x: jax.Array) -> jax.Array:
     kernels, slow to compile; this is one or two matrix products.
     """
     e = x.shape[0]
-    block = 256
     hp = jax.lax.Precision.HIGHEST
-    if e <= block:
+    # Blocks of about sqrt(e): the products cost e * block operations.
+    block = int(np.clip(2 ** round(np.log2(max(e, 1)) / 2), 32, 256))
+    if e <= 256:
         tri = np.triu(np.ones((e, e), np.float32))
         return jnp.dot(x.astype(jnp.float32), tri, precision=hp).astype(
             jnp.int32

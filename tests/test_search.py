@@ -252,3 +252,21 @@ def test_hub_with_many_in_edges_and_a_visiting_order():
         u = parent[v]
         edge = w_of[(min(u, v), max(u, v))]
         np.testing.assert_allclose(got[u] + edge, got[v], rtol=1e-5)
+
+
+@pytest.mark.parametrize("e", [1, 33, 256, 257, 1008, 10000, 70000])
+def test_prefix_sum_and_compaction_equal_numpy(e):
+    """`_cumsum` (blocked triangular products, block about sqrt(e)) and
+    `_compact` equal numpy's cumsum and nonzero at every size class."""
+    rng = np.random.default_rng(e)
+    x = rng.integers(0, 4, e).astype(np.int32)
+    mask = rng.random(e) < 0.3
+    size = max(1, e // 4)
+    got = jax.jit(search._cumsum)(jnp.asarray(x))
+    assert np.array_equal(np.asarray(got), np.cumsum(x))
+    idx = jax.jit(search._compact, static_argnums=(1, 2))(
+        jnp.asarray(mask), size, e
+    )
+    want = np.nonzero(mask)[0][:size]
+    want = np.concatenate([want, np.full(size - len(want), e)])
+    assert np.array_equal(np.asarray(idx), want)
