@@ -1,0 +1,182 @@
+"""How short a route the reference problem's sampled nodes allow at all.
+
+For each seed of the reference problem (warehouse, N = 1000, k = 10,
+radius 0.5 m), plans with the default planner and keeps its roadmap, then
+searches two graphs over the same valid nodes, with every edge certified
+exactly by `experiments/geodesic.py` (segment to obstacle boundary
+distance above the radius; nothing from jaxprm's certificate):
+
+- the k nearest neighbours of each node (k = 10, both directions), the
+  plain PRM graph of these nodes;
+- every pair of nodes at most `--max-edge` metres apart (default: no
+  limit), the visibility graph of these nodes: no search over these
+  nodes, whatever its edges, finds a shorter polyline through them.
+
+Lengths are over the optimum of `experiments/geodesic.py`. Writes
+experiments/results/route_bound.md (about 7 min on a 2-core CPU, most of
+it the exact test of the visibility graph's 350,000 pairs per seed).
+
+    python experiments/route_bound.py [--seeds 12] [--max-edge 0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+from geodesic import _segments_clear, boundary_runs, geodesic_length
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
+
+from jaxprm import PlannerConfig, load_map, plan_batch, reference_problem
+from jaxprm.report import trimmed_stats
+
+ROOT = Path(__file__).resolve().parent.parent
+RADIUS = 0.5
+
+
+def to_cells(points, grid_map):
+    """[P, 2] world metres -> (u, v) cell units of geodesic.py (v down)."""
+    h = grid_map.shape[0]
+    org = np.asarray(grid_map.origin, np.float64)[:2]
+    res = float(grid_map.resolution)
+    return np.stack(
+        [(points[:, 0] - org[0]) / res, h - (points[:, 1] - org[1]) / res],
+        axis=1,
+    )
+
+
+def shortest(points, pairs, grid_map, runs):
+    """Length of the shortest path from points[0] to points[1] over the
+    given candidate pairs [E, 2] that pass the exact test; inf if none."""
+    a, b = points[pairs[:, 0]], points[pairs[:, 1]]
+    cells = to_cells(points, grid_map)
+    ok = _segments_clear(
+        cells[pairs[:, 0]],
+        cells[pairs[:, 1]],
+        runs,
+        RADIUS / float(grid_map.resolution),
+    )
+    length = np.linalg.norm(a - b, axis=1)
+    n = len(points)
+    graph = csr_matrix((length[ok], (pairs[ok, 0], pairs[ok, 1])), shape=(n, n))
+    return float(dijkstra(graph, directed=False, indices=0)[1])
+
+
+def knn_pairs(points, k):
+    _, nbr = cKDTree(points).query(points, k + 1)
+    rows = np.repeat(np.arange(len(points)), k)
+    return np.stack([rows, nbr[:, 1:].reshape(-1)], axis=1)
+
+
+def all_pairs(points, max_edge):
+    i, j = np.triu_indices(len(points), 1)
+    if max_edge > 0:
+        keep = np.linalg.norm(points[i] - points[j], axis=1) <= max_edge
+        i, j = i[keep], j[keep]
+    return np.stack([i, j], axis=1)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--seeds", type=int, default=12)
+    parser.add_argument("--max-edge", type=float, default=0.0)
+    parser.add_argument("--out", default=str(ROOT / "experiments/results"))
+    args = parser.parse_args()
+    map_path = ROOT / "maps/warehouse.yaml"
+    grid_map = load_map(map_path)
+    start, goal = reference_problem(map_path)
+    occupancy = np.asarray(grid_map.occupancy)
+    optimum = geodesic_length(
+        occupancy, grid_map.resolution, grid_map.origin, start, goal, RADIUS
+    )
+    runs = boundary_runs(occupancy)
+    config = PlannerConfig(n_nodes=1000, k_max=10, keep_roadmap=True)
+    b = args.seeds
+    keys = jax.random.split(jax.random.key(0), b)
+    plans = plan_batch(
+        grid_map,
+        np.tile(start, (b, 1)),
+        np.tile(goal, (b, 1)),
+        keys,
+        config,
+        radius=RADIUS,
+    )
+    rows = []
+    t0 = time.perf_counter()
+    for i in range(b):
+        # Nodes 0 and 1 are the start and the goal (jaxprm.sampling).
+        nodes = np.asarray(plans.roadmap.nodes[i], np.float64)
+        valid = np.asarray(plans.roadmap.node_valid[i])
+        assert valid[0] and valid[1]
+        points = nodes[valid]
+        rows.append(
+            dict(
+                seed=i,
+                nodes=len(points),
+                final=float(plans.length[i]) / optimum,
+                raw=float(plans.raw_length[i]) / optimum,
+                knn=shortest(points, knn_pairs(points, 10), grid_map, runs)
+                / optimum,
+                visibility=shortest(
+                    points, all_pairs(points, args.max_edge), grid_map, runs
+                )
+                / optimum,
+            )
+        )
+    seconds = time.perf_counter() - t0
+    cols = ("raw", "knn", "visibility", "final")
+    names = {
+        "raw": "jaxprm roadmap path",
+        "knn": "k = 10 nearest-neighbour graph, exact edges",
+        "visibility": "visibility graph of the nodes, exact edges",
+        "final": "jaxprm final (smoothed) path",
+    }
+    limit = (
+        f"up to {args.max_edge:g} m" if args.max_edge > 0 else "of any length"
+    )
+    lines = [
+        "# How short a route the reference problem's nodes allow",
+        "",
+        f"Warehouse, N = 1000, k = 10, radius {RADIUS} m, {b} seeds "
+        f"(keys 0..{b - 1}); lengths over the {optimum:.2f} m optimum of "
+        f"experiments/geodesic.py; visibility edges {limit}. "
+        f"Command: `python experiments/route_bound.py --seeds {b}"
+        + (f" --max-edge {args.max_edge:g}`" if args.max_edge > 0 else "`")
+        + f"; {platform.machine()}, {seconds:.0f} s for the graphs.",
+        "",
+        "| graph over the roadmap's valid nodes | length / optimum, "
+        "trimmed mean ± std | min | max |",
+        "|---|---|---|---|",
+    ]
+    for c in cols:
+        v = np.array([r[c] for r in rows])
+        mean, std = trimmed_stats(v)
+        lines.append(
+            f"| {names[c]} | {mean:.3f} ± {std:.3f} | {v.min():.3f} | "
+            f"{v.max():.3f} |"
+        )
+    lines += [
+        "",
+        "| seed | valid nodes | roadmap path | k-NN graph | visibility "
+        "graph | final |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['seed']} | {r['nodes']} | {r['raw']:.3f} | {r['knn']:.3f}"
+            f" | {r['visibility']:.3f} | {r['final']:.3f} |"
+        )
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "route_bound.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
