@@ -9,10 +9,10 @@ One command runs everything and writes experiments/results/dynamic/::
    dropped on the middle of the found path (a local change that blocks
    it). On the new map `replan_batch` (repair_nodes = 32, warm start) and
    `plan_batch` from scratch are timed, median of `--repeats` calls after
-   compilation, for the default gradient smoothing and for
-   smoothing="none" (the roadmap part alone), at batch 1, at the
-   scenario's batch and at batch 64 (each problem the reference one with
-   its own key).
+   compilation (replan and scratch calls alternating), for the default
+   gradient smoothing and for smoothing="none" (the roadmap part alone),
+   at batch 1, at the scenario's batch and at batch 64 (each problem the
+   reference one with its own key).
 2. Scenario. A batch of robots crosses the warehouse at 5 m/s while
    pallets are dropped into and taken from the aisles and shelves (grid
    frames of a `TimedMap`) and AGVs (discs of radius 1.5 m, 2 m/s) shuttle
@@ -29,7 +29,7 @@ One command runs everything and writes experiments/results/dynamic/::
 3. Writes dynamic.md (tables), dynamic.csv (one row per step and robot),
    benchmark.csv and dynamic.gif (the run, matplotlib PillowWriter).
 
-`--quick` runs 4 robots, 10 steps and 3 repeats, batch 1 benchmark only
+`--quick` runs 4 robots, 10 steps and 9 repeats, batch 1 benchmark only
 with the default smoothing plus smoothing="none" at the scenario batch
 and at batch 64.
 """
@@ -113,15 +113,19 @@ def machine() -> str:
     )
 
 
-def median_ms(fn, repeats):
-    """Median wall time (ms) of fn() over repeats, after one warm call."""
-    jax.block_until_ready(fn())
-    runs = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
+def alternating_median_ms(fns, repeats):
+    """Median wall time (ms) of each fn() over repeats, after one warm call
+    each; the calls alternate, so a change in the machine's load reaches
+    every fn alike."""
+    for fn in fns:
         jax.block_until_ready(fn())
-        runs.append(time.perf_counter() - t0)
-    return 1e3 * statistics.median(runs)
+    runs = [[] for _ in fns]
+    for _ in range(repeats):
+        for fn, times in zip(fns, runs, strict=True):
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn())
+            times.append(time.perf_counter() - t0)
+    return [1e3 * statistics.median(times) for times in runs]
 
 
 def box_cells(occ, box, value=True):
@@ -182,8 +186,10 @@ def benchmark(grid_map, start, goal, batch, smoothing, repeats):
     out = jax.block_until_ready(run_replan())
     compile_replan = time.perf_counter() - t0
     scratch = jax.block_until_ready(run_scratch())
-    replan_ms = median_ms(run_replan, repeats) / batch
-    scratch_ms = median_ms(run_scratch, repeats) / batch
+    replan_ms, scratch_ms = (
+        t / batch
+        for t in alternating_median_ms([run_replan, run_scratch], repeats)
+    )
     ok_r = np.asarray(out.success)
     ok_s = np.asarray(scratch.success)
     oracle = ObstacleOracle(occ, 1.0)
@@ -592,7 +598,8 @@ def write_tables(bench_rows, rows, robots, steps, dt, args):
         "6 x 6 m pallet dropped on the middle of the planned path; "
         f"replan_batch with repair_nodes = {REPAIR} (warm start, previous "
         "map given) against plan_batch on the new map; ms per plan, "
-        f"median of {args.repeats} calls after compilation.",
+        f"median of {args.repeats} calls after compilation, replan and "
+        "scratch calls alternating.",
         "",
         "| smoothing | batch | replan ms | scratch ms | speedup | "
         "replan length (m) | scratch length (m) | success replan / scratch "
@@ -700,7 +707,7 @@ def main():
     parser.add_argument("--quick", action="store_true")
     args = parser.parse_args()
     if args.quick:
-        args.robots, args.steps, args.repeats = 4, 10, 3
+        args.robots, args.steps, args.repeats = 4, 10, 9
     grid_map = jaxprm.load_map(MAP)
     start, goal = jaxprm.reference_problem(MAP)
     OUT.mkdir(parents=True, exist_ok=True)

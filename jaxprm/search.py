@@ -111,8 +111,9 @@ class Path(NamedTuple):
 # Nodes per block of the Gauss-Seidel sweep: blocks = ceil(N / this).
 _BLOCK_NODES = 16
 # Positions per chunk of the in-edge layers beyond the pull table: only the
-# few nodes with more in-edges than the table holds are gathered, this many
-# at a time (a roadmap of N = 1000, K = 10 has none or one or two).
+# nodes with more in-edges than the table holds are gathered, this many at a
+# time (rare: on the reference problem, none in fresh roadmaps and at most
+# one in a repaired one).
 _LAYER_ROWS = 16
 
 
