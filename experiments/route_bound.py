@@ -98,7 +98,10 @@ def main():
     runs = boundary_runs(occupancy)
     config = PlannerConfig(n_nodes=1000, k_max=10, keep_roadmap=True)
     b = args.seeds
-    keys = jax.random.split(jax.random.key(0), b)
+    # The keys of experiments/reference.py: the same 12 roadmaps.
+    keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.key(0), s))(
+        np.arange(b)
+    )
     plans = plan_batch(
         grid_map,
         np.tile(start, (b, 1)),
@@ -144,8 +147,9 @@ def main():
         "# How short a route the reference problem's nodes allow",
         "",
         f"Warehouse, N = 1000, k = 10, radius {RADIUS} m, {b} seeds "
-        f"(keys 0..{b - 1}); lengths over the {optimum:.2f} m optimum of "
-        f"experiments/geodesic.py; visibility edges {limit}. "
+        "(the keys of experiments/reference.py); lengths over the "
+        f"{optimum:.2f} m optimum of experiments/geodesic.py; visibility "
+        f"edges {limit}. "
         f"Command: `python experiments/route_bound.py --seeds {b}"
         + (f" --max-edge {args.max_edge:g}`" if args.max_edge > 0 else "`")
         + f"; {platform.machine()}, {seconds:.0f} s for the graphs.",

@@ -181,15 +181,16 @@ def smallest_index_parents(nbr, weight, cost, source):
 
 def test_many_crowded_nodes_give_dijkstra_costs_and_smallest_parents():
     """More nodes with in-edges beyond the table than one chunk of the
-    extra layers holds (40 hubs, chunks of 16), in-degrees of 5 to 40:
-    Dijkstra's costs and the smallest-index parents."""
+    extra layers holds (30 of 40 hubs above the width 4, chunks of 16),
+    up to 22 in-edges (5 extra layers): Dijkstra's costs and the
+    smallest-index parents."""
     rng = np.random.default_rng(5)
     n, k = 400, 4
     nbr, weight = random_graph(rng, n=n, k=k, p_missing=0.1)
     hubs = np.arange(0, n, 10)  # 40 hubs
     assert len(hubs) > search._LAYER_ROWS
     lister = np.setdiff1d(np.arange(n), hubs)
-    # Hub i is listed by about 9 i / 4 + 1 nodes: from 1 to 4 extra layers.
+    # The smaller of two draws: low hubs are listed most, high ones least.
     listed = hubs[
         np.minimum(
             rng.integers(0, 40, lister.size), np.arange(lister.size) % 40
