@@ -716,14 +716,18 @@ def _listed_back(bits: jax.Array, nbr: jax.Array) -> jax.Array:
     return (((word >> (me & 31).astype(jnp.uint32)) & 1) == 1) & (nbr < n)
 
 
-def _listed_back_where(nbr: jax.Array, flag: jax.Array) -> jax.Array:
+def _listed_back_where(nbr: jax.Array, flag: jax.Array | None) -> jax.Array:
     """[N, K] bool: slot (i, s) is present and node nbr[i, s] lists i in a
-    slot where `flag` holds (a bitmap of the pairs up to
-    `_PAIR_BITMAP_MAX_NODES`, else by reading the neighbour's row)."""
-    n = nbr.shape[0]
+    slot where `flag` holds (None: in any slot); by a bitmap of the pairs
+    up to `_PAIR_BITMAP_MAX_NODES`, else by reading the neighbour's row."""
+    n, k = nbr.shape
     if n <= _PAIR_BITMAP_MAX_NODES:
+        if flag is None:
+            flag = jnp.ones((n, k), bool)
         return _listed_back(_pair_bits(nbr, flag), nbr)
     listed, back = mirror_slots(nbr)
+    if flag is None:
+        return listed
     return listed & flag[jnp.minimum(nbr, n - 1), back]
 
 
@@ -795,7 +799,7 @@ def certify_table(
         )  # fmt: skip
         return check.free.reshape(n, k), length.reshape(n, k), check
     p = max(1, min(pair_capacity, e))
-    mutual = _listed_back_where(nbr, jnp.ones((n, k), bool))
+    mutual = _listed_back_where(nbr, None)
     twin = (mutual & (nbr < jnp.arange(n)[:, None])).reshape(-1)
     own = present & ~twin
     slots = _compact(own, p, e)
