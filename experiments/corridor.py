@@ -1,0 +1,105 @@
+"""Does a denser corridor bring the reference problem's path within 1%?
+
+A*-PRM places `corridor_fraction` of its nodes in a corridor around the
+start-goal segment (default 0.7 of them, 0.25 times the straight distance
+wide). On the warehouse the optimal path runs diagonally, near that
+segment, so a narrower or fuller corridor puts more nodes near it. Both
+are traced parameters of `plan_batch`: one compile serves the whole grid.
+For each setting, the 12 seeds of `experiments/reference.py` are planned
+with the default planner (gradient smoothing) and the final lengths are
+reported over the optimum of `experiments/geodesic.py` (mean without the
+largest and smallest, the best seed, success).
+Writes experiments/results/corridor.md (under a minute on a 2-core CPU, compile included).
+
+    python experiments/corridor.py [--seeds 12]
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+from pathlib import Path
+
+import jax
+import numpy as np
+from geodesic import geodesic_length
+
+from jaxprm import PlannerConfig, load_map, plan_batch, reference_problem
+from jaxprm.report import trimmed_stats
+
+ROOT = Path(__file__).resolve().parent.parent
+RADIUS = 0.5
+FRACTIONS = (0.7, 0.9)
+# Corridor widths as shares of the straight start-goal distance.
+WIDTHS = (0.25, 0.15, 0.10, 0.06, 0.04)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--seeds", type=int, default=12)
+    parser.add_argument("--out", default=str(ROOT / "experiments/results"))
+    args = parser.parse_args()
+    map_path = ROOT / "maps/warehouse.yaml"
+    grid_map = load_map(map_path)
+    start, goal = reference_problem(map_path)
+    optimum = geodesic_length(
+        np.asarray(grid_map.occupancy),
+        grid_map.resolution,
+        grid_map.origin,
+        start,
+        goal,
+        RADIUS,
+    )
+    straight = float(np.linalg.norm(np.subtract(goal, start)))
+    config = PlannerConfig(n_nodes=1000, k_max=10)
+    b = args.seeds
+    # The keys of experiments/reference.py.
+    keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.key(0), s))(
+        np.arange(b)
+    )
+    lines = [
+        "# Corridor sampling and the reference problem's final length",
+        "",
+        f"Warehouse, N = 1000, k = 10, radius {RADIUS} m, default planner "
+        f"(gradient smoothing), {b} seeds (the keys of "
+        "experiments/reference.py); final lengths over the "
+        f"{optimum:.2f} m optimum of experiments/geodesic.py, mean without "
+        "the largest and smallest of the successful plans. Command: "
+        f"`python experiments/corridor.py --seeds {b}`; "
+        f"{platform.machine()}.",
+        "",
+        "| corridor fraction | corridor width (x straight distance, m) "
+        "| success | final / optimum | best | raw / optimum |",
+        "|---|---|---|---|---|---|",
+    ]
+    for fraction in FRACTIONS:
+        for width in WIDTHS:
+            plans = plan_batch(
+                grid_map,
+                np.tile(start, (b, 1)),
+                np.tile(goal, (b, 1)),
+                keys,
+                config,
+                radius=RADIUS,
+                corridor_fraction=fraction,
+                corridor_width=width * straight,
+            )
+            ok = np.asarray(plans.success)
+            final = np.asarray(plans.length)[ok] / optimum
+            raw = np.asarray(plans.raw_length)[ok] / optimum
+            mean, std = trimmed_stats(final) if ok.any() else (np.nan,) * 2
+            best = final.min() if ok.any() else np.nan
+            lines.append(
+                f"| {fraction} | {width} ({width * straight:.0f}) "
+                f"| {ok.sum()}/{b} | {mean:.3f} ± {std:.3f} | {best:.3f} "
+                f"| {trimmed_stats(raw)[0]:.3f} |"
+            )
+            print(lines[-1], flush=True)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "corridor.md").write_text("\n".join(lines) + "\n")
+    print(f"wrote {out / 'corridor.md'}")
+
+
+if __name__ == "__main__":
+    main()
