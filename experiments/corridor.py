@@ -9,7 +9,8 @@ For each setting, the 12 seeds of `experiments/reference.py` are planned
 with the default planner (gradient smoothing) and the final lengths are
 reported over the optimum of `experiments/geodesic.py` (mean without the
 largest and smallest, the best seed, success).
-Writes experiments/results/corridor.md (under a minute on a 2-core CPU, compile included).
+Writes experiments/results/corridor.md (under a minute on a 2-core CPU,
+compile included).
 
     python experiments/corridor.py [--seeds 12]
 """
