@@ -727,9 +727,9 @@ def _problems(which, start, goal, radius, d, cases):
 
 
 # ----------------------------------------------------------------------------
-# Determinism. The configuration and shapes are test_planner's (N = 256,
-# K = 8, the 40 x 60 room, batches of 10, 4 and 1), so in a full run these
-# compiles are shared with it.
+# Determinism: one configuration (N = 64, K = 6, the default gradient
+# smoother) on the 40 x 60 room at batches of 64, 5 and 1, which XLA
+# compiles apart; the bits must not depend on the batch.
 
 
 def _bits(tree):
