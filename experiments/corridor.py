@@ -17,18 +17,16 @@ compile included).
 
 from __future__ import annotations
 
-import argparse
 import platform
 from pathlib import Path
 
-import jax
 import numpy as np
 from geodesic import geodesic_length
+from reference import load_reference, plan_seeds, reference_keys, seeds_parser
 
-from jaxprm import PlannerConfig, load_map, plan_batch, reference_problem
+from jaxprm import PlannerConfig
 from jaxprm.report import trimmed_stats
 
-ROOT = Path(__file__).resolve().parent.parent
 RADIUS = 0.5
 FRACTIONS = (0.7, 0.9)
 # Corridor widths as shares of the straight start-goal distance.
@@ -36,13 +34,8 @@ WIDTHS = (0.25, 0.15, 0.10, 0.06, 0.04)
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--seeds", type=int, default=12)
-    parser.add_argument("--out", default=str(ROOT / "experiments/results"))
-    args = parser.parse_args()
-    map_path = ROOT / "maps/warehouse.yaml"
-    grid_map = load_map(map_path)
-    start, goal = reference_problem(map_path)
+    args = seeds_parser(__doc__).parse_args()
+    grid_map, start, goal = load_reference()
     optimum = geodesic_length(
         np.asarray(grid_map.occupancy),
         grid_map.resolution,
@@ -54,10 +47,7 @@ def main():
     straight = float(np.linalg.norm(np.subtract(goal, start)))
     config = PlannerConfig(n_nodes=1000, k_max=10)
     b = args.seeds
-    # The keys of experiments/reference.py.
-    keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.key(0), s))(
-        np.arange(b)
-    )
+    keys = reference_keys(b)  # the roadmaps of experiments/reference.py
     lines = [
         "# Corridor sampling and the reference problem's final length",
         "",
@@ -75,16 +65,10 @@ def main():
     ]
     for fraction in FRACTIONS:
         for width in WIDTHS:
-            plans = plan_batch(
-                grid_map,
-                np.tile(start, (b, 1)),
-                np.tile(goal, (b, 1)),
-                keys,
-                config,
-                radius=RADIUS,
-                corridor_fraction=fraction,
-                corridor_width=width * straight,
-            )
+            plans = plan_seeds(
+                grid_map, start, goal, keys, config, radius=RADIUS,
+                corridor_fraction=fraction, corridor_width=width * straight,
+            )  # fmt: skip
             ok = np.asarray(plans.success)
             final = np.asarray(plans.length)[ok] / optimum
             raw = np.asarray(plans.raw_length)[ok] / optimum

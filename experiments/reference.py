@@ -113,9 +113,7 @@ def size_rows(grid_map, start, goal, keys):
     rows = []
     for n_nodes, capacity in SIZES:
         config = PlannerConfig(n_nodes=n_nodes, path_capacity=capacity)
-        res = plan_batch(
-            grid_map, [start] * b, [goal] * b, keys, config, radius=0.5
-        )
+        res = plan_seeds(grid_map, start, goal, keys, config)
         ok = np.asarray(res.success)
         found = np.flatnonzero(ok)
         gaps = [hausdorff(res.waypoints(i), optimal) for i in found]
@@ -145,18 +143,43 @@ def markdown_table(rows, header):
     return header + "\n" + rule + body
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__)
+def reference_keys(seeds: int) -> jax.Array:
+    """[seeds] PRNG keys of the reference runs (key 0 folded with 0, 1, ...):
+    every experiment on the reference problem plans the same roadmaps."""
+    return jax.vmap(lambda s: jax.random.fold_in(jax.random.key(0), s))(
+        np.arange(seeds)
+    )
+
+
+def seeds_parser(description: str) -> argparse.ArgumentParser:
+    """Command-line options of a reference-problem experiment: --seeds
+    (12) and --out (experiments/results)."""
+    parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--seeds", type=int, default=12)
     parser.add_argument("--out", default=str(ROOT / "experiments/results"))
-    args = parser.parse_args()
+    return parser
+
+
+def load_reference():
+    """(grid map, start, goal) of the reference problem: the shipped
+    warehouse with its start and goal."""
     map_path = ROOT / "maps/warehouse.yaml"
-    grid_map = load_map(map_path)
-    start, goal = reference_problem(map_path)
+    return (load_map(map_path), *reference_problem(map_path))
+
+
+def plan_seeds(grid_map, start, goal, keys, config, **params):
+    """`plan_batch` of one start and goal for each key (radius 0.5 m unless
+    `params` say otherwise)."""
+    b = keys.shape[0]
+    params = {"radius": 0.5} | params
+    return plan_batch(grid_map, [start] * b, [goal] * b, keys, config, **params)
+
+
+def main():
+    args = seeds_parser(__doc__).parse_args()
+    grid_map, start, goal = load_reference()
     b = args.seeds
-    keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.key(0), s))(
-        np.arange(b)
-    )
+    keys = reference_keys(b)
     rows = []
     for name, options in VARIANTS:
         options = dict(options)
@@ -164,14 +187,8 @@ def main():
         config = PlannerConfig(n_nodes=1000, k_max=10, **options)
 
         def run_all(config=config, weights=weights):
-            return plan_batch(
-                grid_map,
-                [start] * b,
-                [goal] * b,
-                keys,
-                config,
-                radius=0.5,
-                smoothing_weights=weights,
+            return plan_seeds(
+                grid_map, start, goal, keys, config, smoothing_weights=weights
             )
 
         t0 = time.perf_counter()

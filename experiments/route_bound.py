@@ -21,22 +21,20 @@ it the exact test of the visibility graph's 350,000 pairs per seed).
 
 from __future__ import annotations
 
-import argparse
 import platform
 import time
 from pathlib import Path
 
-import jax
 import numpy as np
 from geodesic import _segments_clear, boundary_runs, geodesic_length
+from reference import load_reference, plan_seeds, reference_keys, seeds_parser
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
-from jaxprm import PlannerConfig, load_map, plan_batch, reference_problem
+from jaxprm import PlannerConfig
 from jaxprm.report import trimmed_stats
 
-ROOT = Path(__file__).resolve().parent.parent
 RADIUS = 0.5
 
 
@@ -83,14 +81,10 @@ def all_pairs(points, max_edge):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--seeds", type=int, default=12)
+    parser = seeds_parser(__doc__)
     parser.add_argument("--max-edge", type=float, default=0.0)
-    parser.add_argument("--out", default=str(ROOT / "experiments/results"))
     args = parser.parse_args()
-    map_path = ROOT / "maps/warehouse.yaml"
-    grid_map = load_map(map_path)
-    start, goal = reference_problem(map_path)
+    grid_map, start, goal = load_reference()
     occupancy = np.asarray(grid_map.occupancy)
     optimum = geodesic_length(
         occupancy, grid_map.resolution, grid_map.origin, start, goal, RADIUS
@@ -98,18 +92,8 @@ def main():
     runs = boundary_runs(occupancy)
     config = PlannerConfig(n_nodes=1000, k_max=10, keep_roadmap=True)
     b = args.seeds
-    # The keys of experiments/reference.py: the same 12 roadmaps.
-    keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.key(0), s))(
-        np.arange(b)
-    )
-    plans = plan_batch(
-        grid_map,
-        np.tile(start, (b, 1)),
-        np.tile(goal, (b, 1)),
-        keys,
-        config,
-        radius=RADIUS,
-    )
+    keys = reference_keys(b)  # the roadmaps of experiments/reference.py
+    plans = plan_seeds(grid_map, start, goal, keys, config, radius=RADIUS)
     rows = []
     t0 = time.perf_counter()
     for i in range(b):
