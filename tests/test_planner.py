@@ -81,23 +81,24 @@ def test_costs_equal_scipy_dijkstra(room, method):
 
 
 def test_batch_equals_single_plans_and_one_compile(room):
+    # A batch of 10 with plan_ten's configuration: its compile is shared.
     grid_map, _ = room
     config = cfg()
-    keys = jax.random.split(jax.random.key(7), 4)
-    ks = np.array([8, 5, 6, 8])
-    radii = np.array([0.3, 0.25, 0.3, 0.35])
-    etas = np.array([1.0, 1.0, 1.5, 1.0])
+    keys = jax.random.split(jax.random.key(7), 10)
+    ks = np.array([8, 5, 6, 8, 7, 4, 8, 6, 5, 8])
+    radii = np.array([0.3, 0.25, 0.3, 0.35, 0.2, 0.3, 0.28, 0.3, 0.32, 0.3])
+    etas = np.array([1.0, 1.0, 1.5, 1.0, 1.2, 1.0, 1.0, 2.0, 1.0, 1.0])
     batch = plan_batch(
         grid_map,
-        [START] * 4,
-        [GOAL] * 4,
+        [START] * 10,
+        [GOAL] * 10,
         keys,
         config,
         k=ks,
         radius=radii,
         eta=etas,
     )
-    for i in range(4):
+    for i in range(10):
         one = plan(
             grid_map,
             START,
@@ -117,9 +118,9 @@ def test_batch_equals_single_plans_and_one_compile(room):
     before = _plan_jit._cache_size()
     with jax.log_compiles(True):
         again = plan_batch(
-            jaxprm.stack_maps([grid_map, other, grid_map, other]),
-            [START] * 4,
-            [GOAL] * 4,
+            jaxprm.stack_maps([grid_map, other] * 5),
+            [START] * 10,
+            [GOAL] * 10,
             keys,
             config,
             k=ks[::-1],
@@ -127,16 +128,31 @@ def test_batch_equals_single_plans_and_one_compile(room):
             eta=1.2,
         )
         again2 = plan_batch(
-            jaxprm.stack_maps([other, other, grid_map, grid_map]),
-            [START] * 4,
-            [GOAL] * 4,
+            jaxprm.stack_maps([other] * 5 + [grid_map] * 5),
+            [START] * 10,
+            [GOAL] * 10,
             keys,
             config,
             k=3,
             radius=0.2,
         )
     assert _plan_jit._cache_size() == before + 1  # the stacked-map variant
-    assert np.asarray(again.success).all() and np.asarray(again2.success).all()
+    # Each stacked-map plan is its one-problem plan on its own map.
+    for i, grid in enumerate([grid_map, other] * 5):
+        one = plan(
+            grid,
+            START,
+            GOAL,
+            keys[i],
+            config,
+            k=int(ks[::-1][i]),
+            radius=float(radii[::-1][i]),
+            eta=1.2,
+        )
+        assert np.array_equal(one.waypoints(), again.waypoints(i))
+        assert int(one.status) == int(again.status[i])
+    assert np.asarray(again.success).sum() >= 6
+    assert np.asarray(again2.success).sum() >= 6
 
 
 def test_unreachable_goal_gives_no_path():

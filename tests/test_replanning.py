@@ -416,39 +416,24 @@ def test_local_recheck_only_with_the_certified_map_and_parameters(scene):
 
 
 def test_chunked_replan_equals_one_vmap(scene):
-    """256 replans in chunks of 32 give the bits of one vmap of all 256,
-    repair samples included; the local or full re-check is chosen chunk by
-    chunk."""
-    big = 256
-    ends = ([START] * big, [GOAL] * big)
-    # The scene's B roadmaps over and over (no plan of 256 to compile); the
-    # replans' repair samples differ by key.
-    roadmaps = jax.tree.map(
-        lambda x: np.tile(x, (big // B,) + (1,) * (np.ndim(x) - 1)),
-        scene["first"].roadmap,
-    )
+    """B replans in chunks of 2 give the bits of one vmap of all B, repair
+    samples included; the local or full re-check is chosen chunk by chunk.
+    (The one vmap is the configuration and shapes of the mixed-map replan
+    in the test above, so a full run compiles only the chunked one.)"""
     # The last roadmap was certified on another map: its chunk re-checks
-    # every edge, the other chunks only those near the change.
-    mixed = [scene["map"]] * (big - 1) + [scene["far"]]
-    whole_config = dataclasses.replace(
-        CONFIG, planner=dataclasses.replace(CONFIG.planner, batch_chunk=None)
+    # every edge, the other chunk only those near the change.
+    mixed = [scene["map"]] * (B - 1) + [scene["far"]]
+    chunked_config = dataclasses.replace(
+        CONFIG, planner=dataclasses.replace(CONFIG.planner, batch_chunk=2)
     )
-    keys = jax.random.split(jax.random.key(8), big)
+    keys = jax.random.split(jax.random.key(8), B)
     out, whole = (
-        replan_batch(
-            roadmaps,
-            scene["new"],
-            *ends,
-            keys,
-            config,
-            previous_maps=mixed,
-            radius=RADIUS,
-        )  # fmt: skip
-        for config in (CONFIG, whole_config)
+        replan_room(scene["first"].roadmap, scene["new"], keys, config, mixed)
+        for config in (chunked_config, CONFIG)
     )
-    assert CONFIG.planner.batch_chunk == 32
+    assert CONFIG.planner.batch_chunk >= B  # one chunk: a single vmap
     local = np.asarray(out.local_recheck)
-    assert local[:-32].all() and not local[-32:].any()
+    assert local[:2].all() and not local[2:].any()
     assert not np.asarray(whole.local_recheck).any()
     assert np.asarray(out.repaired_nodes).all()
     for name in ("blocked_edges", "repaired_nodes", "warm_started", "sweeps"):

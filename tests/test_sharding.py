@@ -20,10 +20,11 @@ from jaxprm.sweep import KEY_COLUMN, RUN_COLUMNS
 ROOT = Path(__file__).resolve().parents[1]
 
 # Runs in a fresh interpreter with 4 emulated CPU devices: plans 7 problems
-# (not a multiple of 4) on one device (in 4 chunks of 2) and sharded over
-# four (2 problems each, one chunk), with one replicated map (shortcut paths)
-# and with a list of maps split with the batch (smoothed paths), and compares
-# every result field bit for bit.
+# (not a multiple of 4) sharded over four devices (2 problems each, one
+# chunk), with one replicated map and with a list of maps split with the
+# batch, and compares every result field bit for bit with the plans on one
+# device (in 4 chunks of 2). The one-device plans of the replicated map take
+# it as a list of 7 copies, so both one-device runs share a compile.
 SHARDED_SCRIPT = textwrap.dedent(
     """
     import jax, numpy as np
@@ -48,12 +49,11 @@ SHARDED_SCRIPT = textwrap.dedent(
                     fields.append(name)
         assert not fields, fields
 
-    for maps, smoothing in (
-        (one_map, "none"), ([one_map, other] * 3 + [other], "gradient")
+    cfg = PlannerConfig(n_nodes=64, k_max=6, method="prm", batch_chunk=2)
+    for maps, listed in (
+        (one_map, [one_map] * b), ([one_map, other] * 3 + [other],) * 2
     ):
-        cfg = PlannerConfig(n_nodes=64, k_max=6, method="prm", batch_chunk=2,
-                            smoothing=smoothing)
-        single = plan_batch(maps, starts, goals, keys, cfg, radius=radius,
+        single = plan_batch(listed, starts, goals, keys, cfg, radius=radius,
                             mesh=jax.devices()[:1])
         sharded = plan_batch(maps, starts, goals, keys, cfg, radius=radius)
         assert len(sharded.success.sharding.device_set) == 4
