@@ -21,13 +21,6 @@ def room_map(h=40, w=60, res=0.5, origin=(0.0, 0.0), wall_col=None):
     return GridMap.from_occupancy(occ, res, origin), occ
 
 
-def walled_goal_map(h=30, w=30):
-    """A map whose right part is sealed off by a full-height wall."""
-    occ = np.zeros((h, w), bool)
-    occ[:, w // 2] = True
-    return GridMap.from_occupancy(occ, 1.0), occ
-
-
 def seven_problems():
     """Two 24 x 24 maps (a wall and its mirror image) and 7 problems on
     them: (maps, starts [7, 2], goals [7, 2], keys [7], radius [7])."""

@@ -4,7 +4,7 @@ flags and input validation."""
 import jax
 import numpy as np
 import pytest
-from helpers import roadmap_dijkstra, room_map, walled_goal_map
+from helpers import roadmap_dijkstra, room_map
 from oracle import ObstacleOracle
 
 import jaxprm
@@ -155,15 +155,19 @@ def test_batch_equals_single_plans_and_one_compile(room):
     assert np.asarray(again2.success).sum() >= 6
 
 
-def test_unreachable_goal_gives_no_path():
-    grid_map, occ = walled_goal_map()
+def test_unreachable_goal_gives_no_path(room):
+    # The room's wall made full height seals the goal off (same shape and
+    # configuration as the one-problem plans below: one compile).
+    _, occ = room
+    sealed = occ.copy()
+    sealed[:, 30] = True
     res = plan(
-        grid_map,
-        (3.0, 15.0),
-        (25.0, 15.0),
+        jaxprm.GridMap.from_occupancy(sealed, 0.5),
+        START,
+        GOAL,
         jax.random.key(0),
-        cfg(n_nodes=200),
-        radius=0.3,
+        cfg(),
+        radius=RADIUS,
     )
     assert not bool(res.success)
     assert int(res.status) & Status.NO_PATH
@@ -173,16 +177,21 @@ def test_unreachable_goal_gives_no_path():
 
 def test_invalid_problem_in_batch_is_flagged_alone(room):
     grid_map, _ = room
+    # Three bad problems among seven good ones (plan_ten's batch of 10).
     starts = [START, (15.25, 15.0), START, (-3.0, 4.0)]  # wall, off-map
     goals = [GOAL, GOAL, START, GOAL]  # third: goal equals start
-    keys = jax.random.split(jax.random.key(1), 4)
+    starts, goals = starts + [START] * 6, goals + [GOAL] * 6
+    keys = jax.random.split(jax.random.key(1), 10)
     res = plan_batch(grid_map, starts, goals, keys, cfg(), radius=RADIUS)
     status = np.asarray(res.status)
     assert bool(res.success[0]) and status[0] == 0
     assert status[1] & Status.INVALID_START
     assert status[2] & Status.INVALID_GOAL
     assert status[3] & Status.INVALID_START
-    assert not np.asarray(res.success[1:]).any()
+    assert not np.asarray(res.success[1:4]).any()
+    invalid = Status.INVALID_START | Status.INVALID_GOAL
+    assert not (status[4:] & invalid).any()
+    assert np.asarray(res.success[4:]).sum() >= 4
     assert res.waypoints(1).shape == (0, 2)
     assert "start is off the map" in jaxprm.describe(status[1])[0]
 
@@ -199,15 +208,24 @@ def test_flags_path_and_knn_overflow(room):
     )
     assert not bool(res.success)
     assert int(res.status) & Status.PATH_OVERFLOW
+    # Cells of 20 m put far more than 128 nodes in a bucket.
     grid = plan(
         grid_map,
         START,
         GOAL,
         jax.random.key(0),
-        cfg(neighbor_search="grid", cell_capacity=2, grid_levels=1),
+        grid_cfg(),
         radius=RADIUS,
+        cell_size=20.0,
     )
     assert int(grid.status) & Status.KNN_OVERFLOW
+
+
+def grid_cfg():
+    """The grid-hash configuration of the two tests around it."""
+    return cfg(
+        neighbor_search="grid", grid_levels=3, cell_capacity=128, grid_table=30
+    )
 
 
 def test_grid_neighbours_give_the_same_plan_when_exact(room):
@@ -218,12 +236,7 @@ def test_grid_neighbours_give_the_same_plan_when_exact(room):
         START,
         GOAL,
         jax.random.key(5),
-        cfg(
-            neighbor_search="grid",
-            grid_levels=3,
-            cell_capacity=128,
-            grid_table=30,
-        ),
+        grid_cfg(),
         radius=RADIUS,
         cell_size=4.0,
     )
@@ -310,18 +323,28 @@ def test_batch_shape_errors(room):
 
 def test_uint32_keys_and_lists_of_maps(room):
     grid_map, _ = room
+    # A batch of 10 on a list of maps: the compile of the stacked-map
+    # plans above.
     small, _ = room_map(h=30, w=60, res=0.5)
-    raw_keys = jax.random.key_data(jax.random.split(jax.random.key(0), 2))
+    keys = jax.random.split(jax.random.key(0), 10)
+    goals = [GOAL, (27.0, 12.0)] * 5
     res = plan_batch(
-        [grid_map, small],
-        [START] * 2,
-        [GOAL, (27.0, 12.0)],
-        raw_keys,
+        [grid_map, small] * 5,
+        [START] * 10,
+        goals,
+        jax.random.key_data(keys),
         cfg(),
         radius=RADIUS,
     )
-    assert np.asarray(res.success).all()
-    assert len(res) == 2
+    assert len(res) == 10
+    assert np.asarray(res.success).sum() >= 8
+    # Raw uint32 keys are the typed keys' data: the same plans.
+    typed = plan_batch(
+        [grid_map, small] * 5, [START] * 10, goals, keys, cfg(), radius=RADIUS
+    )
+    assert np.array_equal(res.status, typed.status)
+    for i in range(10):
+        assert np.array_equal(res.waypoints(i), typed.waypoints(i))
 
 
 @pytest.mark.parametrize("smoother", ["gradient", "bspline"])

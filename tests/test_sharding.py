@@ -1,6 +1,7 @@
 """Sharding over devices and processes: results equal the unsharded run."""
 
 import csv
+import json
 import os
 import socket
 import subprocess
@@ -12,21 +13,24 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import seven_problems
 
-from jaxprm import GridMap, PlannerConfig, plan_batch, sharding, smoothing
+from jaxprm import GridMap, sharding, smoothing
 from jaxprm.sweep import KEY_COLUMN, RUN_COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# Runs in a fresh interpreter with 4 emulated CPU devices: plans 7 problems
-# (not a multiple of 4) sharded over four devices (2 problems each, one
-# chunk), with one replicated map and with a list of maps split with the
-# batch, and compares every result field bit for bit with the plans on one
-# device (in 4 chunks of 2). The one-device plans of the replicated map take
-# it as a list of 7 copies, so both one-device runs share a compile.
+# Runs in a fresh interpreter with 4 emulated CPU devices and prints one
+# verdict per check as JSON. "sharded": plans 7 problems (not a multiple of
+# 4) sharded over four devices (2 problems each, one chunk), with one
+# replicated map and with a list of maps split with the batch, and compares
+# every result field (the kept roadmap too) bit for bit with the plans on
+# one device in 4 chunks of 2 (one padding problem). "chunked": those
+# one-device chunked plans against one vmap of all 7 on one device. The
+# one-device plans of the replicated map take it as a list of 7 copies, so
+# both one-device chunked runs share a compile: 4 compiles in all.
 SHARDED_SCRIPT = textwrap.dedent(
     """
+    import dataclasses, json
     import jax, numpy as np
     from helpers import seven_problems
     from jaxprm import PlannerConfig, plan_batch
@@ -34,6 +38,7 @@ SHARDED_SCRIPT = textwrap.dedent(
     assert len(jax.devices()) == 4, jax.devices()
     (one_map, other), starts, goals, keys, radius = seven_problems()
     b = len(starts)
+    one_device = jax.devices()[:1]
 
     def same(a, b):
         fields = []
@@ -49,19 +54,48 @@ SHARDED_SCRIPT = textwrap.dedent(
                     fields.append(name)
         assert not fields, fields
 
-    cfg = PlannerConfig(n_nodes=64, k_max=6, method="prm", batch_chunk=2)
-    for maps, listed in (
-        (one_map, [one_map] * b), ([one_map, other] * 3 + [other],) * 2
-    ):
-        single = plan_batch(listed, starts, goals, keys, cfg, radius=radius,
-                            mesh=jax.devices()[:1])
-        sharded = plan_batch(maps, starts, goals, keys, cfg, radius=radius)
-        assert len(sharded.success.sharding.device_set) == 4
-        single, sharded = jax.device_get((single, sharded))
-        assert sharded.success.shape == (b,)
-        assert single.success.sum() >= 4, single.success
-        same(single, sharded)
-    print("identical")
+    cfg = PlannerConfig(
+        n_nodes=64, k_max=6, method="prm", batch_chunk=2, keep_roadmap=True
+    )
+    verdicts = {}
+
+    def check(name, fn):
+        try:
+            fn()
+            verdicts[name] = "identical"
+        except AssertionError as e:
+            verdicts[name] = f"differs: {e!r}"
+
+    mixed = [one_map, other] * 3 + [other]
+    cases = ((one_map, [one_map] * b), (mixed, mixed))
+    singles = [
+        jax.device_get(plan_batch(listed, starts, goals, keys, cfg,
+                                  radius=radius, mesh=one_device))
+        for _, listed in cases
+    ]
+
+    def sharded():
+        for (maps, _), single in zip(cases, singles):
+            out = plan_batch(maps, starts, goals, keys, cfg, radius=radius)
+            assert len(out.success.sharding.device_set) == 4
+            out = jax.device_get(out)
+            assert out.success.shape == (b,)
+            assert single.success.sum() >= 4, single.success
+            same(single, out)
+
+    def one_vmap():
+        whole = plan_batch(
+            mixed, starts, goals, keys,
+            dataclasses.replace(cfg, batch_chunk=None),
+            radius=radius, mesh=one_device,
+        )
+        whole = jax.device_get(whole)
+        assert whole.success.sum() >= 4, whole.success
+        same(whole, singles[1])
+
+    check("sharded", sharded)
+    check("chunked", one_vmap)
+    print(json.dumps(verdicts))
     """
 )
 
@@ -88,9 +122,20 @@ def _run_script(script: str, xla_flags: str) -> str:
     return out.stdout
 
 
-def test_sharded_batch_equals_single_device():
+@pytest.fixture(scope="module")
+def sharded_verdicts() -> dict[str, str]:
     flags = "--xla_force_host_platform_device_count=4"
-    assert "identical" in _run_script(SHARDED_SCRIPT, flags)
+    return json.loads(_run_script(SHARDED_SCRIPT, flags).splitlines()[-1])
+
+
+def test_sharded_batch_equals_single_device(sharded_verdicts):
+    assert sharded_verdicts["sharded"] == "identical"
+
+
+def test_chunked_batch_equals_one_vmap(sharded_verdicts):
+    # 7 problems, one map each, 2 at a time: 4 chunks of 2 (one padding
+    # problem), every result field (the kept roadmap too) bit for bit.
+    assert sharded_verdicts["chunked"] == "identical"
 
 
 def test_padding_repeats_the_last_problem_and_is_dropped():
@@ -123,29 +168,6 @@ def test_chunk_layout_and_map_in_chunks():
     assert seen == [17]
     np.testing.assert_array_equal(out["sum"], x.sum(axis=1) + x[:, 0])
     np.testing.assert_array_equal(out["double"], 2 * x)
-
-
-def test_chunked_batch_equals_one_vmap():
-    # 7 problems, one map each, 3 at a time: 3 chunks of 3 (two padding
-    # problems), every result field (the kept roadmap too) bit for bit.
-    pair, starts, goals, keys, radius = seven_problems()
-    maps = list(pair) * 3 + [pair[1]]
-    out = {}
-    for chunk in (None, 3):
-        config = PlannerConfig(
-            n_nodes=64, k_max=6, method="prm", smoothing="none",
-            keep_roadmap=True, batch_chunk=chunk,
-        )  # fmt: skip
-        out[chunk] = jax.device_get(
-            plan_batch(maps, starts, goals, keys, config, radius=radius)
-        )
-    whole, chunked = out[None], out[3]
-    assert whole.success.sum() >= 4, whole.success
-    leaves = jax.tree.leaves(whole)
-    assert len(leaves) == len(jax.tree.leaves(chunked))
-    for u, v in zip(leaves, jax.tree.leaves(chunked), strict=True):
-        assert np.asarray(u).shape == np.asarray(v).shape
-        np.testing.assert_array_equal(u, v)
 
 
 def test_use_cpu_devices(capsys):
