@@ -337,7 +337,7 @@ def test_uint32_keys_and_lists_of_maps(room):
         radius=RADIUS,
     )
     assert len(res) == 10
-    assert np.asarray(res.success).sum() >= 8
+    assert np.asarray(res.success).all()
     # Raw uint32 keys are the typed keys' data: the same plans.
     typed = plan_batch(
         [grid_map, small] * 5, [START] * 10, goals, keys, cfg(), radius=RADIUS
