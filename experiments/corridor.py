@@ -21,8 +21,13 @@ import platform
 from pathlib import Path
 
 import numpy as np
-from geodesic import geodesic_length
-from reference import load_reference, plan_seeds, reference_keys, seeds_parser
+from reference import (
+    load_reference,
+    plan_seeds,
+    reference_keys,
+    reference_optimum,
+    seeds_parser,
+)
 
 from jaxprm import PlannerConfig
 from jaxprm.report import trimmed_stats
@@ -36,14 +41,7 @@ WIDTHS = (0.25, 0.15, 0.10, 0.06, 0.04)
 def main():
     args = seeds_parser(__doc__).parse_args()
     grid_map, start, goal = load_reference()
-    optimum = geodesic_length(
-        np.asarray(grid_map.occupancy),
-        grid_map.resolution,
-        grid_map.origin,
-        start,
-        goal,
-        RADIUS,
-    )
+    optimum = reference_optimum(grid_map, start, goal, RADIUS)
     straight = float(np.linalg.norm(np.subtract(goal, start)))
     config = PlannerConfig(n_nodes=1000, k_max=10)
     b = args.seeds

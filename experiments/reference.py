@@ -167,6 +167,24 @@ def load_reference():
     return (load_map(map_path), *reference_problem(map_path))
 
 
+def reference_optimum(grid_map, start, goal, radius=0.5) -> float:
+    """Length of the optimal path at `radius` (experiments/geodesic.py,
+    computed afresh), metres."""
+    import sys
+
+    sys.path.insert(0, str(ROOT / "experiments"))
+    from geodesic import geodesic_length
+
+    return geodesic_length(
+        np.asarray(grid_map.occupancy),
+        grid_map.resolution,
+        grid_map.origin,
+        start,
+        goal,
+        radius,
+    )
+
+
 def plan_seeds(grid_map, start, goal, keys, config, **params):
     """`plan_batch` of one start and goal for each key (radius 0.5 m unless
     `params` say otherwise)."""

@@ -26,8 +26,14 @@ import time
 from pathlib import Path
 
 import numpy as np
-from geodesic import _segments_clear, boundary_runs, geodesic_length
-from reference import load_reference, plan_seeds, reference_keys, seeds_parser
+from geodesic import _segments_clear, boundary_runs
+from reference import (
+    load_reference,
+    plan_seeds,
+    reference_keys,
+    reference_optimum,
+    seeds_parser,
+)
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
@@ -86,9 +92,7 @@ def main():
     args = parser.parse_args()
     grid_map, start, goal = load_reference()
     occupancy = np.asarray(grid_map.occupancy)
-    optimum = geodesic_length(
-        occupancy, grid_map.resolution, grid_map.origin, start, goal, RADIUS
-    )
+    optimum = reference_optimum(grid_map, start, goal, RADIUS)
     runs = boundary_runs(occupancy)
     config = PlannerConfig(n_nodes=1000, k_max=10, keep_roadmap=True)
     b = args.seeds
