@@ -130,6 +130,18 @@ def collision_field(grid_map: GridMap, window: int = 1) -> CollisionField:
     )
 
 
+def field_if_supported(grid_map: GridMap, window: int):
+    """`collision_field(grid_map, window)`, or None for a window above 2.
+
+    The checks read the map cell by cell without a field and give the same
+    results; with one, each point costs one mask lookup instead of one per
+    window cell.
+    """
+    if window > _MAX_MASK_WINDOW:
+        return None
+    return collision_field(grid_map, window)
+
+
 @functools.cache
 def _fractions(num: int) -> np.ndarray:
     """`jnp.linspace(0, 1, num)` as a constant: the same float32 values."""

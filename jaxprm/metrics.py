@@ -25,7 +25,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from .collision import clearance_lower_bound
+from .collision import CollisionField, clearance_lower_bound
 from .maps import GridMap, round_product
 
 # Segments no longer than this (metres) count as zero-length: their heading
@@ -226,6 +226,8 @@ def min_clearance(
     count,
     samples_per_segment: int = 8,
     window: int = 2,
+    *,
+    field: CollisionField | None = None,
 ) -> jax.Array:
     """Smallest certified clearance at points sampled along the path.
 
@@ -244,6 +246,8 @@ def min_clearance(
       count: [] int32, number of valid vertices.
       samples_per_segment: static number of parts per segment (>= 1).
       window: static half-width in cells of the exact window of the bound.
+      field: optional `collision.collision_field(grid_map, window)` (the
+        same result, faster).
 
     Returns:
       [] float32 metres (0 at or inside obstacles); +inf for count == 0.
@@ -254,17 +258,17 @@ def min_clearance(
         )
     pts, count = _clean(points, count)
     p = pts.shape[0]
-    vertex_ok = jnp.arange(p) < count
-    vertex_d = clearance_lower_bound(grid_map, pts, window)
-    best = jnp.min(jnp.where(vertex_ok, vertex_d, jnp.inf), initial=jnp.inf)
+    queries, ok = pts, jnp.arange(p) < count
     if samples_per_segment > 1 and p > 1:
         delta, _, valid = _segments(pts, count)
         t = jnp.arange(1, samples_per_segment) / samples_per_segment
         samples = pts[:-1, None, :] + t[None, :, None] * delta[:, None, :]
-        sample_d = clearance_lower_bound(grid_map, samples, window)
-        sample_d = jnp.where(valid[:, None], sample_d, jnp.inf)
-        best = jnp.minimum(best, jnp.min(sample_d, initial=jnp.inf))
-    return best
+        inner = jnp.broadcast_to(valid[:, None], samples.shape[:2])
+        queries = jnp.concatenate([queries, samples.reshape(-1, 2)])
+        ok = jnp.concatenate([ok, inner.reshape(-1)])
+    # One bound evaluation for the vertices and the samples together.
+    d = clearance_lower_bound(grid_map, queries, window, field=field)
+    return jnp.min(jnp.where(ok, d, jnp.inf), initial=jnp.inf)
 
 
 def path_metrics(

@@ -30,7 +30,7 @@ import numpy as np
 import optax
 
 from . import metrics, resources, roadmap, search, sharding, smoothing
-from .collision import PATH_EXACT_CHUNK, certify_segments
+from .collision import PATH_EXACT_CHUNK, certify_segments, field_if_supported
 from .maps import GridMap, map_fingerprint, stack_maps
 from .sampling import sample_nodes
 
@@ -483,29 +483,32 @@ def _smoother(config):
                 q, grid_map, weights, radius=radius
             )
 
-        cost_before = cost_fn(before)
-        if config.smoothing == "none":
-            return before, cost_before, cost_before
-        if config.smoothing == "bspline":
-            candidate = smoothing.bspline_path(points, count, m)
-        else:
+        if config.smoothing == "gradient":
             optimizer = config.optimizer
             if optimizer is None:
                 optimizer = optax.adam(smoothing.DEFAULT_LEARNING_RATE)
-            candidate = smoothing.smooth_path(
+            # The optimiser's own scores of its input and best iterate.
+            out = smoothing.smooth_path(
                 before,
                 grid_map,
                 optimizer=optimizer,
                 steps=config.smoothing_steps,
                 weights=weights,
                 radius=radius,
-            ).waypoints
+            )
+            return out.waypoints, out.cost_before, out.cost_after
+        cost_before = cost_fn(before)
+        if config.smoothing == "none":
+            return before, cost_before, cost_before
+        candidate = smoothing.bspline_path(points, count, m)
         return candidate, cost_before, cost_fn(candidate)
 
     return sharding.one_problem_at_a_time(smooth_one)
 
 
-def _smooth_stage(grid_map, points, count, raw_length, params, config):
+def _smooth_stage(
+    grid_map, points, count, raw_length, params, config, field=None
+):
     """Path post-processing stage 2 with certification and fallback.
 
     The smoothed path replaces the shortcut path only when every segment is
@@ -541,6 +544,7 @@ def _smooth_stage(grid_map, points, count, raw_length, params, config):
         buffer_size=m - 1,
         window=config.window,
         exact_chunk=PATH_EXACT_CHUNK,
+        field=field,
     )
     m_count = jnp.int32(m)
     shorter = metrics.path_length(candidate, m_count) <= raw_length
@@ -571,7 +575,7 @@ def _lazy_weights(xy, nbr, resolution):
     return jnp.where(ok, length, jnp.inf)
 
 
-def _lazy_search(grid_map, xy, nbr, weight, radius, priority, config):
+def _lazy_search(grid_map, xy, nbr, weight, radius, priority, config, field):
     """Lazy PRM: search, certify the path's edges, drop colliding ones.
 
     Repeats up to `config.lazy_rounds` times, all fixed-size. Edges found
@@ -616,6 +620,7 @@ def _lazy_search(grid_map, xy, nbr, weight, radius, priority, config):
             buffer_size=p - 1,
             window=config.window,
             active=seg & ~already,
+            field=field,
         )
         free = check.free | already
         blocked = seg & ~free
@@ -674,6 +679,8 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
     start = jnp.where(start_finite, start, anchor)
     goal = jnp.where(goal_finite, goal, anchor)
     frac = params.corridor_fraction if astar else jnp.float32(0.0)
+    # One field serves every check of the plan.
+    field = field_if_supported(grid_map, config.window)
     nodes = sample_nodes(
         key,
         grid_map,
@@ -684,6 +691,7 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
         params.corridor_width,
         params.radius,
         config.window,
+        field=field,
     )
     # Endpoints closer than this would be coincident nodes, never joined.
     tiny = MIN_SEPARATION_CELLS * grid_map.resolution
@@ -740,6 +748,7 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
             params.radius,
             buffer_size=_buffer_size(config, n * c),
             pair_capacity=pair_capacity(config),
+            field=field,
             **certify,
         )
         free_dist = jnp.where(cand_free, cand_dist, jnp.inf)
@@ -760,13 +769,15 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
             params.radius,
             params.mu,
             buffer_size=_buffer_size(config, n * config.k_max),
+            field=field,
             **certify,
         )
     nbr = jnp.where(jnp.isfinite(weight), nbr, n)
     if not lazy:
         nbr, weight = _add_direct_edge(
-            grid_map, xy, nbr, weight, start_ok & goal_ok, params, config
-        )
+            grid_map, xy, nbr, weight, start_ok & goal_ok, params, config,
+            field,
+        )  # fmt: skip
 
     h_search = h if astar else jnp.zeros_like(h)
     eta = params.eta if astar else jnp.float32(1.0)
@@ -777,7 +788,7 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
     # cost travel along many edges per sweep.
     if lazy:
         found, node_path, nbr, weight, lazy_done = _lazy_search(
-            grid_map, xy, nbr, weight, params.radius, h, config
+            grid_map, xy, nbr, weight, params.radius, h, config, field
         )
         edge_check = _NoCheck()
     else:
@@ -818,7 +829,7 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
         grid_map, xy, valid, nbr, weight, node_path, found, cost, h_search,
         eta, start_ok, goal_ok, params, config,
         edge_overflow=edge_check.overflow, knn_overflow=knn_inexact > 0,
-        search_done=lazy_done, kept_roadmap=kept,
+        search_done=lazy_done, kept_roadmap=kept, field=field,
     )  # fmt: skip
 
 
@@ -828,7 +839,7 @@ DIRECT_TRACE_STEPS = 64
 DIRECT_SAMPLES = 256
 
 
-def _add_direct_edge(grid_map, xy, nbr, weight, ok, params, config):
+def _add_direct_edge(grid_map, xy, nbr, weight, ok, params, config, field):
     """Adds the straight start-goal edge to the roadmap when certified.
 
     A sparse nearest-neighbour roadmap can leave start and goal in two
@@ -851,6 +862,7 @@ def _add_direct_edge(grid_map, xy, nbr, weight, ok, params, config):
         buffer_size=1,
         window=config.window,
         active=ok[None],
+        field=field,
     )
     length = roadmap.segment_length(xy[0], xy[1])
     row = nbr[0]
@@ -909,14 +921,20 @@ def _finish_plan(
     shortcut_length = metrics.path_length(short_points, short_count)
     final_points, final_count, smoothed, tried, cost_before, cost_after = (
         _smooth_stage(
-            grid_map, short_points, short_count, raw_length, params, config
-        )
+            grid_map,
+            short_points,
+            short_count,
+            raw_length,
+            params,
+            config,
+            field,
+        )  # fmt: skip
     )
     length = metrics.path_length(final_points, final_count)
     smooth = metrics.smoothness(final_points, final_count)
     raw_smooth = metrics.smoothness(raw_points, raw_count)
     clearance = metrics.min_clearance(
-        grid_map, final_points, final_count, window=config.window
+        grid_map, final_points, final_count, window=config.window, field=field
     )
     curvature = metrics.max_curvature(final_points, final_count)
     finite = (

@@ -61,7 +61,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import roadmap, search, sharding
-from .collision import certify_segments, collision_field, points_free
+from .collision import certify_segments, field_if_supported, points_free
 from .maps import GridMap, map_fingerprint
 from .planner import (
     PlannerConfig,
@@ -478,7 +478,7 @@ def _replan_one(
     astar = cfg.method == "astar-prm"
     start = start.astype(jnp.float32)
     goal = goal.astype(jnp.float32)
-    field = collision_field(grid_map, cfg.window) if cfg.window <= 2 else None
+    field = field_if_supported(grid_map, cfg.window)
     certify = dict(
         trace_steps=cfg.trace_steps,
         dense_samples=cfg.dense_samples,

@@ -39,7 +39,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .collision import CollisionField, certify_segments, collision_field
+from .collision import CollisionField, certify_segments, field_if_supported
 from .maps import GridMap, round_product, sdf_at
 from .search import _compact, _cumsum
 
@@ -784,8 +784,8 @@ def certify_table(
     a, b, length = table_segments(xy, nbr)
     # Coincident nodes would give zero-weight edges and parent cycles.
     present = (nbr < n).reshape(-1) & (length > 1e-3 * grid_map.resolution)
-    if field is None and window <= 2:
-        field = collision_field(grid_map, window)
+    if field is None:
+        field = field_if_supported(grid_map, window)
     certify = dict(
         trace_steps=trace_steps,
         dense_samples=dense_samples,

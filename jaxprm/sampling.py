@@ -15,7 +15,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from .collision import points_free
+from .collision import CollisionField, points_free
 from .maps import GridMap
 
 
@@ -44,6 +44,8 @@ def sample_nodes(
     corridor_width,
     radius,
     window: int = 1,
+    *,
+    field: CollisionField | None = None,
 ) -> Nodes:
     """Samples N nodes: S, G, the corridor share, then uniform ones.
 
@@ -58,6 +60,8 @@ def sample_nodes(
       corridor_width: [] full width of the corridor, metres.
       radius: [] robot radius, metres.
       window: static exact-window half-width of the point test, in cells.
+      field: optional `collision.collision_field(grid_map, window)` (the
+        same nodes, faster).
 
     Returns:
       `Nodes`, with S and G validated like every other node.
@@ -86,5 +90,5 @@ def sample_nodes(
     free = jnp.where(in_corridor[:, None], corridor, uniform)
     xy = jnp.concatenate([start[None], goal[None], free], axis=0)
     xy = xy.astype(jnp.float32)
-    valid = points_free(grid_map, xy, radius, window)
+    valid = points_free(grid_map, xy, radius, window, field=field)
     return Nodes(xy=xy, valid=valid)

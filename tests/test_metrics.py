@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from oracle import ObstacleOracle
 
-from jaxprm.collision import clearance_lower_bound
+from jaxprm.collision import clearance_lower_bound, collision_field
 from jaxprm.maps import GridMap
 from jaxprm.metrics import (
     MIN_SEGMENT_M,
@@ -27,6 +27,9 @@ length_jit = jax.jit(path_length)
 smoothness_jit = jax.jit(smoothness)
 curvature_jit = jax.jit(max_curvature)
 clearance_jit = jax.jit(min_clearance, static_argnums=(3, 4))
+clearance_field_jit = jax.jit(
+    lambda m, p, c, f: min_clearance(m, p, c, 8, 2, field=f)
+)
 metrics_jit = jax.jit(
     path_metrics, static_argnames=("samples_per_segment", "window")
 )
@@ -175,6 +178,9 @@ def test_min_clearance_is_a_certified_bound(seed):
     padded[: len(samples)] = samples
     bound = np.asarray(bound_jit(grid_map, padded.astype(np.float32), 2))
     np.testing.assert_allclose(got, bound.min(), rtol=1e-6)
+    # The collision field's lookups give the same bits.
+    field = collision_field(grid_map, 2)
+    assert float(clearance_field_jit(grid_map, pts, count, field)) == got
     exact = oracle.distance(samples)
     assert got <= exact.min() + 1e-5
     # Within sqrt(2) cells of the truth (exact below 2 cells).
