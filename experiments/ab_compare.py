@@ -9,11 +9,15 @@ same load. It checks that both give the same bits (plans of the same keys)
 and prints the median and minimum ms per plan of each. With `--replan`
 it times `replan_batch` after the local change of `experiments/dynamic.py`
 (a 6 x 6 m pallet on the middle of the first path, previous map given)
-and compares the plans and the roadmaps' common fields.
+and compares the plans and the roadmaps' common fields. With `--compile R`
+it times compilation instead: R rounds, each clearing JAX's caches and
+making each package's first call, alternately; it prints what JAX reports
+for tracing, lowering and XLA compilation (as `experiments/bench.py` does).
 
     python experiments/ab_compare.py BASE_COMMIT [--batch 64]
         [--calls 21] [--smoothing none] [--nodes 1000] [--method astar-prm]
         [--path-capacity 128] [--replan] [--recheck CAPACITY] [--chunk C]
+        [--compile ROUNDS]
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ from pathlib import Path
 
 import jax
 import numpy as np
+from bench import _compile_seconds
 
 import jaxprm
 
@@ -138,6 +143,19 @@ def same_bits(a, b) -> bool:
     )
 
 
+def compile_rounds(runs: dict, rounds: int) -> dict:
+    """{name: [seconds JAX reports compiling each first call]}, the
+    packages' first calls alternating, caches cleared before each."""
+    seconds = {name: [] for name in runs}
+    for _ in range(rounds):
+        for name, f in runs.items():
+            jax.clear_caches()
+            with _compile_seconds() as total:
+                jax.block_until_ready(f(0))
+            seconds[name].append(total[0])
+    return seconds
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("base", help="commit to compare with")
@@ -167,6 +185,13 @@ def main() -> None:
         help="batch_chunk of the working tree's PlannerConfig (0: None, one "
         "vmap; default: its default)",
     )
+    parser.add_argument(
+        "--compile",
+        type=int,
+        default=0,
+        metavar="ROUNDS",
+        help="time compilation (ROUNDS alternating first calls) instead",
+    )
     args = parser.parse_args()
     make = replanner_for if args.replan else planner_for
     with tempfile.TemporaryDirectory() as tmp:
@@ -175,6 +200,20 @@ def main() -> None:
         runs[f"base {args.base}"] = make(base, args)
         first = {name: jax.block_until_ready(f(0)) for name, f in runs.items()}
         identical = same_bits(*first.values())
+        if args.compile:
+            seconds = compile_rounds(runs, args.compile)
+            print(
+                f"compile of the first call, batch {args.batch}, N = "
+                f"{args.nodes}, {args.method}, smoothing {args.smoothing!r}, "
+                f"{args.compile} alternating rounds; same bits: {identical}"
+            )
+            for name, ts in seconds.items():
+                print(
+                    f"  {name:>24}: median {statistics.median(ts):6.2f} s, "
+                    f"min {min(ts):6.2f}, all "
+                    + " ".join(f"{t:.2f}" for t in ts)
+                )
+            return
         times = {name: [] for name in runs}
         for i in range(1, args.calls + 1):
             for name, f in runs.items():
