@@ -202,9 +202,10 @@ def main() -> None:
         identical = same_bits(*first.values())
         if args.compile:
             seconds = compile_rounds(runs, args.compile)
+            what = "replan_batch" if args.replan else args.method
             print(
-                f"compile of the first call, batch {args.batch}, N = "
-                f"{args.nodes}, {args.method}, smoothing {args.smoothing!r}, "
+                f"compile of the first call ({what}), batch {args.batch}, "
+                f"N = {args.nodes}, smoothing {args.smoothing!r}, "
                 f"{args.compile} alternating rounds; same bits: {identical}"
             )
             for name, ts in seconds.items():
