@@ -512,7 +512,9 @@ def _smooth_stage(
     """Path post-processing stage 2 with certification and fallback.
 
     The smoothed path replaces the shortcut path only when every segment is
-    certified free and it is no longer than the raw roadmap path.
+    certified free and it is no longer than the raw roadmap path. `field`:
+    optional `collision.collision_field(grid_map, config.window)` for that
+    certificate (the same verdicts, faster).
 
     Returns:
       (points [F, 2], count, smoothed, tried, cost_before, cost_after) with
@@ -928,7 +930,7 @@ def _finish_plan(
             params,
             config,
             field,
-        )  # fmt: skip
+        )
     )
     length = metrics.path_length(final_points, final_count)
     smooth = metrics.smoothness(final_points, final_count)
