@@ -25,6 +25,7 @@ from pathlib import Path
 import jax
 import numpy as np
 import optax
+from geodesic import cached_geodesic, geodesic_length
 from scipy.spatial.distance import directed_hausdorff
 
 from jaxprm import (
@@ -88,11 +89,6 @@ def hausdorff(path, optimal):
 
 def optimal_path(grid_map, start, goal):
     """The optimum's polyline (cached by experiments/geodesic.py)."""
-    import sys
-
-    sys.path.insert(0, str(ROOT / "experiments"))
-    from geodesic import cached_geodesic
-
     info = cached_geodesic(
         np.asarray(grid_map.occupancy),
         float(grid_map.resolution),
@@ -170,11 +166,6 @@ def load_reference():
 def reference_optimum(grid_map, start, goal, radius=0.5) -> float:
     """Length of the optimal path at `radius` (experiments/geodesic.py,
     computed afresh), metres."""
-    import sys
-
-    sys.path.insert(0, str(ROOT / "experiments"))
-    from geodesic import geodesic_length
-
     return geodesic_length(
         np.asarray(grid_map.occupancy),
         grid_map.resolution,
