@@ -875,8 +875,10 @@ def _add_direct_edge(grid_map, xy, nbr, weight, ok, params, config, field):
         & ~jnp.any(row == 1)
         & (length > 1e-3 * grid_map.resolution)
     )
+    # Weighed from the two end nodes alone (the same arithmetic as for
+    # every other edge, without the potential at all N nodes).
     new_weight = roadmap.slot_weights(
-        grid_map, xy, jnp.int32(0), jnp.int32(1), length, params.mu
+        grid_map, xy[:2], jnp.int32(0), jnp.int32(1), length, params.mu
     )
     nbr = nbr.at[0, slot].set(jnp.where(add, 1, row[slot]))
     weight = weight.at[0, slot].set(jnp.where(add, new_weight, weight[0, slot]))

@@ -2,6 +2,7 @@
 flags and input validation."""
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from helpers import roadmap_dijkstra, room_map
@@ -413,3 +414,33 @@ def test_lazy_prm_drops_colliding_edges(room):
     np.testing.assert_allclose(
         np.asarray(res.cost)[ok], np.asarray(prm.cost)[ok], rtol=1e-5
     )
+
+
+def test_direct_edge_is_weighed_as_every_edge():
+    # A free room: the start-goal edge is certified and takes the start's
+    # empty slot, weighed with the clearance potential (mu > 0) exactly as
+    # `roadmap.edge_weights` weighs that slot of the table.
+    from jaxprm import roadmap
+    from jaxprm.planner import _add_direct_edge
+
+    grid_map, _ = room_map(h=20, w=30, res=0.5)
+    xy = jnp.asarray(
+        [[2.0, 2.0], [12.0, 7.5], [4.0, 6.0], [9.0, 3.0]], jnp.float32
+    )
+    n, k = 4, 2
+    nbr = jnp.asarray([[2, n], [3, n], [0, n], [1, n]], jnp.int32)
+    weight = jnp.full((n, k), jnp.inf, jnp.float32)
+    config = cfg()
+    params = jaxprm.planner.PlanParams(
+        *(jnp.float32(v) for v in (8, RADIUS, 1.0, 1.5, 0.7, 4.0, 0.5, 2.0)),
+        weights=jaxprm.SmoothingWeights(1.0, 1.0, 1.0),
+    )
+    add = jax.jit(_add_direct_edge, static_argnames=("config",))
+    nbr2, weight2 = add(
+        grid_map, xy, nbr, weight, True, params, config=config, field=None
+    )
+    assert np.array_equal(np.asarray(nbr2[0]), [2, 1])
+    lengths = roadmap.segment_length(xy[:, None, :], xy[nbr2 % n])
+    want = jax.jit(roadmap.edge_weights)(grid_map, xy, nbr2, lengths, params.mu)
+    np.testing.assert_allclose(weight2[0, 1], want[0, 1], rtol=1e-6)
+    assert float(want[0, 1]) > 1.01 * float(lengths[0, 1])  # mu counts
