@@ -418,8 +418,9 @@ def test_lazy_prm_drops_colliding_edges(room):
 
 def test_direct_edge_is_weighed_as_every_edge():
     # A free room: the start-goal edge is certified and takes the start's
-    # empty slot, weighed with the clearance potential (mu > 0) exactly as
-    # `roadmap.edge_weights` weighs that slot of the table.
+    # empty slot, weighed with the clearance potential (mu > 0) as
+    # `roadmap.edge_weights` weighs that slot of the table (to float
+    # rounding: the two are compiled apart).
     from jaxprm import roadmap
     from jaxprm.planner import _add_direct_edge
 
@@ -431,8 +432,16 @@ def test_direct_edge_is_weighed_as_every_edge():
     nbr = jnp.asarray([[2, n], [3, n], [0, n], [1, n]], jnp.int32)
     weight = jnp.full((n, k), jnp.inf, jnp.float32)
     config = cfg()
+    f32 = jnp.float32
     params = jaxprm.planner.PlanParams(
-        *(jnp.float32(v) for v in (8, RADIUS, 1.0, 1.5, 0.7, 4.0, 0.5, 2.0)),
+        k=jnp.int32(8),
+        radius=f32(RADIUS),
+        eta=f32(1.0),
+        mu=f32(1.5),
+        corridor_fraction=f32(0.7),
+        corridor_width=f32(4.0),
+        score_weight=f32(0.5),
+        cell_size=f32(2.0),
         weights=jaxprm.SmoothingWeights(1.0, 1.0, 1.0),
     )
     add = jax.jit(_add_direct_edge, static_argnames=("config",))
