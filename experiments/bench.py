@@ -60,7 +60,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 HERE = Path(__file__).resolve().parent
 # The baselines return shortcut (OMPL: simplified) roadmap paths, so jaxprm
-# is timed without its gradient smoother (timed by bench_smoothing.py).
+# is timed without its gradient smoother (timed by bench_smoothing.py), and
+# once more with it at batch 64 for the path quality against OMPL's.
 SMOOTHING = "none"
 if str(HERE) not in sys.path:
     sys.path.insert(0, str(HERE))
@@ -981,7 +982,9 @@ def render_markdown(report: dict) -> str:
         "",
         f"jaxprm runs with `smoothing={SMOOTHING!r}` (certified shortcut "
         "paths, as the baselines return; the gradient smoother is timed by "
-        "`experiments/bench_smoothing.py`). "
+        "`experiments/bench_smoothing.py`), except the row marked gradient "
+        "smoothing: the default pipeline, whose path quality is held "
+        "against OMPL's simplified paths. "
         "First call = compile + one run"
         + (
             " (**persistent compilation cache on**: cache loads)"
@@ -1204,6 +1207,7 @@ def plot(report: dict, path: Path) -> None:
             and r.get("method") == method
             and r["system"].startswith("jaxprm")
             and "devices" not in r["system"]
+            and "smoothing" not in r["system"]
             and not r.get("error")
         )
         if pts:
@@ -1418,12 +1422,18 @@ def main(argv=None) -> None:
     batch_results = {}
     # The batch sizes of each method, then the largest A*-PRM batch sharded
     # over the two cores as two host devices (plan_batch's default mesh).
-    sharded = {}
-    runs = [(m, b, 1) for m in ("astar-prm", "prm") for b in batches]
+    # Last, the default pipeline (gradient smoothing) at batch 64: the
+    # time and path quality to hold against OMPL's simplified paths.
+    sharded, smoothed = {}, {}
+    runs = [(m, b, 1, SMOOTHING) for m in ("astar-prm", "prm") for b in batches]
     if not args.smoke:
-        runs.append(("astar-prm", max(batches), 2))
-    for method, batch, devices in runs:
-        log(f"jaxprm {method} batch {batch}, {devices} device(s) ...")
+        runs.append(("astar-prm", max(batches), 2, SMOOTHING))
+        runs.append(("astar-prm", 64, 1, "gradient"))
+    for method, batch, devices, smoothing in runs:
+        log(
+            f"jaxprm {method} batch {batch}, {devices} device(s), "
+            f"smoothing {smoothing!r} ..."
+        )
         spec = dict(
             common,
             method=method,
@@ -1432,11 +1442,14 @@ def main(argv=None) -> None:
             batch=batch,
             min_seconds=min_seconds,
             devices=devices,
+            smoothing=smoothing,
         )
         res = run_worker("jaxprm", spec, log)
         system = f"jaxprm {method}"
         if devices > 1:
             system += f" ({devices} CPU devices)"
+        if smoothing != SMOOTHING:
+            system += f", {smoothing} smoothing"
         if res.get("error"):
             rows.append(
                 dict(
@@ -1448,7 +1461,14 @@ def main(argv=None) -> None:
                 )
             )
             continue
-        if devices > 1:
+        if smoothing != SMOOTHING:
+            smoothed[(method, batch)] = res
+            quality.append(
+                quality_row(
+                    f"{system} (batch {batch})", res["per_plan"], optimum
+                )
+            )
+        elif devices > 1:
             sharded[(method, batch)] = res
         else:
             batch_results[(method, batch)] = res
@@ -1595,7 +1615,7 @@ def main(argv=None) -> None:
     machine["loadavg_end"] = [round(x, 2) for x in os.getloadavg()]
 
     targets = build_targets(
-        rows, baselines, batch_results, growth, quality, sharded
+        rows, baselines, batch_results, growth, quality, sharded, smoothed
     )
     report = dict(
         mode="smoke" if args.smoke else "quick" if quick else "full",
@@ -1626,6 +1646,9 @@ def main(argv=None) -> None:
         targets=targets,
         per_plan={
             f"{m}/{b}": r["per_plan"] for (m, b), r in batch_results.items()
+        }
+        | {
+            f"{m}/{b}/gradient": r["per_plan"] for (m, b), r in smoothed.items()
         },
     )
     write_outputs(report, out_dir, log)
@@ -1634,10 +1657,11 @@ def main(argv=None) -> None:
 
 
 def build_targets(
-    rows, baselines, batch_results, growth, quality, sharded=None
+    rows, baselines, batch_results, growth, quality, sharded=None, smoothed=None
 ) -> list:
     """The BENCHMARKS.md targets beside what this run measured."""
     out = []
+    by_system = {q["system"]: q for q in quality}
     big = [
         (f"batch {b}", r)
         for (m, b), r in batch_results.items()
@@ -1670,6 +1694,25 @@ def build_targets(
                 )
             else:
                 out.append((name, goal, "not measured"))
+    ompl_q = by_system.get("OMPL PRM")
+    for (method, b), r in (smoothed or {}).items():
+        name = f"jaxprm {method}, gradient smoothing (batch {b})"
+        q = by_system.get(name)
+        if not (baselines.get("ompl_ms") and q and ompl_q):
+            continue
+        # BENCHMARKS.md asks for the OMPL ratio at the same or better
+        # success and path quality; OMPL's paths are simplified.
+        out.append(
+            (
+                "vs OMPL PRM at its path quality or better",
+                ">= 50x, success and length no worse",
+                f"{baselines['ompl_ms'] / r['ms_per_plan']:.1f}x "
+                f"({r['ms_per_plan']:.2f} ms/plan, {name}); success "
+                f"{q['success_first12']} against {ompl_q['success_first12']}; "
+                f"length / L* {pm(q['length_ratio'])} against "
+                f"{pm(ompl_q['length_ratio'])} (OMPL simplified)",
+            )
+        )
     compiles = [
         r["compile_s"] for r in batch_results.values() if r["batch"] > 0
     ]
