@@ -284,6 +284,8 @@ def worker_jaxprm(spec: dict) -> dict:
     extra = {}
     if spec.get("path_capacity"):
         extra["path_capacity"] = spec["path_capacity"]
+    if spec.get("smoothing_steps"):
+        extra["smoothing_steps"] = spec["smoothing_steps"]
     config = PlannerConfig(
         n_nodes=spec["n_nodes"],
         k_max=spec["k"],
@@ -1422,17 +1424,25 @@ def main(argv=None) -> None:
     batch_results = {}
     # The batch sizes of each method, then the largest A*-PRM batch sharded
     # over the two cores as two host devices (plan_batch's default mesh).
-    # Last, the default pipeline (gradient smoothing) at batch 64: the
-    # time and path quality to hold against OMPL's simplified paths.
+    # Last, the default pipeline (gradient smoothing, 200 Adam steps) at
+    # batch 64, and the same with 100 steps: the time and path quality to
+    # hold against OMPL's simplified paths.
     sharded, smoothed = {}, {}
-    runs = [(m, b, 1, SMOOTHING) for m in ("astar-prm", "prm") for b in batches]
+    runs = [
+        (m, b, 1, SMOOTHING, None)
+        for m in ("astar-prm", "prm")
+        for b in batches
+    ]
     if not args.smoke:
-        runs.append(("astar-prm", max(batches), 2, SMOOTHING))
-        runs.append(("astar-prm", 64, 1, "gradient"))
-    for method, batch, devices, smoothing in runs:
+        runs.append(("astar-prm", max(batches), 2, SMOOTHING, None))
+        runs.append(("astar-prm", 64, 1, "gradient", None))
+        runs.append(("astar-prm", 64, 1, "gradient", 100))
+    for method, batch, devices, smoothing, steps in runs:
         log(
             f"jaxprm {method} batch {batch}, {devices} device(s), "
-            f"smoothing {smoothing!r} ..."
+            f"smoothing {smoothing!r}"
+            + (f", {steps} steps" if steps else "")
+            + " ..."
         )
         spec = dict(
             common,
@@ -1443,6 +1453,7 @@ def main(argv=None) -> None:
             min_seconds=min_seconds,
             devices=devices,
             smoothing=smoothing,
+            smoothing_steps=steps,
         )
         res = run_worker("jaxprm", spec, log)
         system = f"jaxprm {method}"
@@ -1450,6 +1461,8 @@ def main(argv=None) -> None:
             system += f" ({devices} CPU devices)"
         if smoothing != SMOOTHING:
             system += f", {smoothing} smoothing"
+        if steps:
+            system += f" ({steps} steps)"
         if res.get("error"):
             rows.append(
                 dict(
@@ -1462,7 +1475,7 @@ def main(argv=None) -> None:
             )
             continue
         if smoothing != SMOOTHING:
-            smoothed[(method, batch)] = res
+            smoothed[(system, batch)] = res
             quality.append(
                 quality_row(
                     f"{system} (batch {batch})", res["per_plan"], optimum
@@ -1647,9 +1660,7 @@ def main(argv=None) -> None:
         per_plan={
             f"{m}/{b}": r["per_plan"] for (m, b), r in batch_results.items()
         }
-        | {
-            f"{m}/{b}/gradient": r["per_plan"] for (m, b), r in smoothed.items()
-        },
+        | {f"{name}/{b}": r["per_plan"] for (name, b), r in smoothed.items()},
     )
     write_outputs(report, out_dir, log)
     print()
@@ -1695,8 +1706,8 @@ def build_targets(
             else:
                 out.append((name, goal, "not measured"))
     ompl_q = by_system.get("OMPL PRM")
-    for (method, b), r in (smoothed or {}).items():
-        name = f"jaxprm {method}, gradient smoothing (batch {b})"
+    for (system, b), r in (smoothed or {}).items():
+        name = f"{system} (batch {b})"
         q = by_system.get(name)
         if not (baselines.get("ompl_ms") and q and ompl_q):
             continue
