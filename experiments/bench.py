@@ -1711,7 +1711,7 @@ def build_targets(
         q = by_system.get(name)
         if not (baselines.get("ompl_ms") and q and ompl_q):
             continue
-        # BENCHMARKS.md asks for the OMPL ratio at the same or better
+        # The target asks for the OMPL ratio at the same or better
         # success and path quality; OMPL's paths are simplified.
         out.append(
             (
