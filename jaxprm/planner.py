@@ -776,10 +776,10 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
         )
     nbr = jnp.where(jnp.isfinite(weight), nbr, n)
     if not lazy:
+        endpoints_ok = start_ok & goal_ok
         nbr, weight = _add_direct_edge(
-            grid_map, xy, nbr, weight, start_ok & goal_ok, params, config,
-            field,
-        )  # fmt: skip
+            grid_map, xy, nbr, weight, endpoints_ok, params, config, field
+        )
 
     h_search = h if astar else jnp.zeros_like(h)
     eta = params.eta if astar else jnp.float32(1.0)
