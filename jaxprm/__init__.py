@@ -58,10 +58,12 @@ from .smoothing import trajectory_cost as trajectory_cost
 from .sweep import SweepSpec as SweepSpec
 from .sweep import load_sweep_yaml as load_sweep_yaml
 from .sweep import run_sweep as run_sweep
+from .xla_options import FAST_COMPILE as FAST_COMPILE
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "FAST_COMPILE",
     "ResourceError",
     "batch_mesh",
     "estimate_plan_bytes",

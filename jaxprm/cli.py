@@ -2,7 +2,7 @@
 
     jaxprm plan [MAP] [--start X Y] [--goal X Y] [--pixels] [--nodes N]
                 [--k K] [--method astar-prm|prm] [--seed S] [--radius R]
-                [--out DIR]
+                [--fast-compile] [--out DIR]
     jaxprm render [MAP] [--out DIR]
 
 With no map, `plan` solves the paper's reference problem on the shipped
@@ -80,6 +80,7 @@ def cmd_plan(args) -> int:
 
     from . import map_files, plot
     from .planner import PlannerConfig, describe, plan
+    from .xla_options import FAST_COMPILE
 
     map_path = Path(args.map) if args.map else _default_map()
     grid_map = map_files.load_map(map_path)
@@ -90,6 +91,7 @@ def cmd_plan(args) -> int:
         method=args.method,
         heuristic=args.heuristic,
         keep_roadmap=True,
+        compiler_options=FAST_COMPILE if args.fast_compile else (),
     )
     key = jax.random.key(args.seed)
     t0 = time.perf_counter()
@@ -121,6 +123,7 @@ def cmd_plan(args) -> int:
             "heuristic": args.heuristic,
             "seed": args.seed,
             "radius": args.radius,
+            "fast_compile": args.fast_compile,
         },
         "metrics": metrics,
         "status": describe(result.status),
@@ -186,6 +189,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--heuristic", default="euclidean")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--radius", type=float, default=0.5, help="metres")
+    p.add_argument(
+        "--fast-compile",
+        action="store_true",
+        help="compile with jaxprm.FAST_COMPILE: shorter compile, slower plan",
+    )
     p.add_argument("--out", default="out")
     p.set_defaults(handler=cmd_plan)
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import functools
 import math
 from collections.abc import Sequence
 from typing import Any, NamedTuple
@@ -29,7 +30,15 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from . import metrics, resources, roadmap, search, sharding, smoothing
+from . import (
+    metrics,
+    resources,
+    roadmap,
+    search,
+    sharding,
+    smoothing,
+    xla_options,
+)
 from .collision import PATH_EXACT_CHUNK, certify_segments, field_if_supported
 from .maps import GridMap, map_fingerprint, stack_maps
 from .sampling import sample_nodes
@@ -165,6 +174,10 @@ class PlannerConfig:
         one compiled call: results are the same bits, the working set
         fits the CPU caches (faster per plan) and peak memory is that of
         one chunk. None: the whole batch at once.
+      compiler_options: XLA options the plan compiles with (`jax.jit`'s
+        compiler_options), a mapping or (name, value) pairs, kept as
+        sorted pairs. `xla_options.FAST_COMPILE` (`jaxprm.FAST_COMPILE`)
+        shortens a CPU compile by 20-40% for plans about 10-15% slower.
     """
 
     n_nodes: int = 1000
@@ -192,8 +205,11 @@ class PlannerConfig:
     optimizer: Any = None
     keep_roadmap: bool = False
     batch_chunk: int | None = DEFAULT_BATCH_CHUNK
+    compiler_options: xla_options.OptionPairs = ()
 
     def __post_init__(self):
+        pairs = xla_options.as_option_pairs(self.compiler_options)
+        object.__setattr__(self, "compiler_options", pairs)
         check_config(self)
 
     @property
@@ -1011,7 +1027,17 @@ def _plan_vmapped(keys, grid_maps, starts, goals, params, config, map_axis):
     )
 
 
-_plan_jit = jax.jit(_plan_vmapped, static_argnames=("config", "map_axis"))
+@functools.cache
+def plan_function(compiler_options: xla_options.OptionPairs = ()):
+    """The jit-compiled batched planner built with these XLA options."""
+    return jax.jit(
+        _plan_vmapped,
+        static_argnames=("config", "map_axis"),
+        compiler_options=xla_options.jit_options(compiler_options),
+    )
+
+
+_plan_jit = plan_function(())
 
 
 # ----------------------------------------------------------------------------
@@ -1206,6 +1232,7 @@ def prepare_batch(
     """
     if not isinstance(config, PlannerConfig):
         raise ValueError("config must be a PlannerConfig")
+    xla_options.check_accepted(config.compiler_options)
     starts = _as_points("starts", starts, batch=-1)
     goals = _as_points("goals", goals, batch=-1)
     batch = starts.shape[0]
@@ -1379,7 +1406,7 @@ def _run_batch(keys, grid_map, starts, goals, params, config, map_axis, mesh):
     mesh = sharding.as_mesh(mesh)
     if mesh.size == 1:
         with jax.default_device(mesh.devices.flat[0]):
-            return _plan_jit(
+            return plan_function(config.compiler_options)(
                 keys, grid_map, starts, goals, params, config, map_axis
             )
     batch = starts.shape[0]
@@ -1390,7 +1417,11 @@ def _run_batch(keys, grid_map, starts, goals, params, config, map_axis, mesh):
     keys, starts, goals, params = sharding.place(inputs, mesh, split=True)
     grid_map = sharding.place(grid_map, mesh, split=map_axis is not None)
     run = sharding.sharded_batch_function(
-        _plan_vmapped, mesh, map_axis, (config, map_axis)
+        _plan_vmapped,
+        mesh,
+        map_axis,
+        (config, map_axis),
+        config.compiler_options,
     )
     out = run(keys, grid_map, starts, goals, params)
     return sharding.unpad_batch(out, batch)
@@ -1529,5 +1560,6 @@ def plan(
     r = float(np.asarray(params.radius)[0])
     _check_endpoint("start", start, occ, res, origin, r)
     _check_endpoint("goal", goal, occ, res, origin, r)
-    batched = _plan_jit(keys_b, gm, s, g, params, config, map_axis)
+    run = plan_function(config.compiler_options)
+    batched = run(keys_b, gm, s, g, params, config, map_axis)
     return jax.tree.map(lambda x: x[0], batched)

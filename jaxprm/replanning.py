@@ -53,6 +53,7 @@ traced.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import NamedTuple
 
@@ -60,7 +61,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import roadmap, search, sharding
+from . import roadmap, search, sharding, xla_options
 from .collision import certify_segments, field_if_supported, points_free
 from .maps import GridMap, map_fingerprint
 from .planner import (
@@ -729,7 +730,17 @@ def _replan_vmapped(
     )
 
 
-_replan_jit = jax.jit(_replan_vmapped, static_argnames=("config", "axes"))
+@functools.cache
+def replan_function(compiler_options: xla_options.OptionPairs = ()):
+    """The jit-compiled batched replanner built with these XLA options."""
+    return jax.jit(
+        _replan_vmapped,
+        static_argnames=("config", "axes"),
+        compiler_options=xla_options.jit_options(compiler_options),
+    )
+
+
+_replan_jit = replan_function(())
 
 
 # ----------------------------------------------------------------------------
@@ -905,7 +916,8 @@ def replan_batch(
         params,
     )
     config = _resolved(config, s.shape[0])
-    return _replan_jit(keys, roadmaps, grid_map, prev, s, g, p, config, axes)
+    run = replan_function(config.planner.compiler_options)
+    return run(keys, roadmaps, grid_map, prev, s, g, p, config, axes)
 
 
 def replan(
@@ -1008,5 +1020,6 @@ def replan(
     _check_endpoint("start", start, occ, res, origin, r)
     _check_endpoint("goal", goal, occ, res, origin, r)
     config = _resolved(config, 1)
-    out = _replan_jit(keys, roadmap, gm, prev, s, g, p, config, axes)
+    run = replan_function(config.planner.compiler_options)
+    out = run(keys, roadmap, gm, prev, s, g, p, config, axes)
     return jax.tree.map(lambda x: x[0], out)

@@ -192,12 +192,15 @@ def vmap_in_chunks(fn, args, in_axes, chunk: int | None, axis_name=None):
 
 
 @functools.cache
-def sharded_batch_function(fn, mesh: Mesh, map_axis, static: tuple):
+def sharded_batch_function(
+    fn, mesh: Mesh, map_axis, static: tuple, compiler_options: tuple = ()
+):
     """jit(shard_map(fn)) over the batch axis of `mesh`.
 
     `fn(keys, grid_map, starts, goals, params, *static)` must be a batched
     function of per-problem leading axes whose outputs all have the batch
     axis first. The map is replicated when `map_axis` is None.
+    `compiler_options`: XLA (name, value) pairs the program compiles with.
     """
     batched = PartitionSpec(BATCH_AXIS)
     map_spec = PartitionSpec() if map_axis is None else batched
@@ -212,7 +215,8 @@ def sharded_batch_function(fn, mesh: Mesh, map_axis, static: tuple):
             in_specs=(batched, map_spec, batched, batched, batched),
             out_specs=batched,
             check_vma=False,
-        )
+        ),
+        compiler_options=dict(compiler_options) or None,
     )
 
 

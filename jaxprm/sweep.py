@@ -88,7 +88,7 @@ import jax
 import numpy as np
 import yaml
 
-from . import planner, sharding
+from . import planner, sharding, xla_options
 from .map_files import load_map, reference_problem
 from .planner import PlannerConfig, Status, plan_batch
 
@@ -259,6 +259,11 @@ class SweepSpec:
                 f"{self.options!r}"
             )
         self.options = dict(self.options)
+        if "compiler_options" in self.options:
+            # Plain data for the spec's YAML and the rows' options column.
+            given = self.options["compiler_options"]
+            pairs = xla_options.as_option_pairs(given)
+            self.options["compiler_options"] = dict(pairs)
         self.share_k_compile = _bool("share_k_compile", self.share_k_compile)
         self.save_paths = _bool("save_paths", self.save_paths)
         self.chunk_size = _int("chunk_size", self.chunk_size, 1)
@@ -1192,6 +1197,11 @@ def _add_sweep_args(p: argparse.ArgumentParser) -> None:
     a("--config", metavar="SWEEP.yaml", help="sweep file; flags override it")
     a("--compile-cache", metavar="DIR", help="persistent compilation cache")
     a(
+        "--fast-compile",
+        action="store_true",
+        help="compile with FAST_COMPILE: shorter compiles, slower plans",
+    )
+    a(
         "--no-paths",
         dest="save_paths",
         action="store_false",
@@ -1273,6 +1283,10 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec:
             if not sep or not name:
                 raise ValueError(f"--option {item!r} must be NAME=VALUE")
             options[name.strip()] = yaml.safe_load(text)
+        base["options"] = options
+    if args.fast_compile:
+        options = dict(base.get("options") or {})
+        options["compiler_options"] = dict(xla_options.FAST_COMPILE)
         base["options"] = options
     return SweepSpec(**base)
 

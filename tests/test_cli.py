@@ -5,8 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from jaxprm import save_ros_map
+from jaxprm import FAST_COMPILE, save_ros_map
 from jaxprm.cli import main
+from jaxprm.planner import plan_function
 
 
 @pytest.fixture(scope="module")
@@ -21,6 +22,7 @@ def small_map(tmp_path_factory):
 
 def test_plan_writes_json_and_png(small_map, tmp_path, capsys):
     out = tmp_path / "out"
+    compiled = plan_function(FAST_COMPILE)._cache_size()
     rc = main(
         [
             "plan",
@@ -39,6 +41,7 @@ def test_plan_writes_json_and_png(small_map, tmp_path, capsys):
             "0.3",
             "--method",
             "prm",
+            "--fast-compile",
             "--out",
             str(out),
         ]
@@ -46,6 +49,8 @@ def test_plan_writes_json_and_png(small_map, tmp_path, capsys):
     assert rc == 0
     record = json.loads((out / "plan.json").read_text())
     assert record["inputs"]["nodes"] == 256
+    assert record["inputs"]["fast_compile"] is True
+    assert plan_function(FAST_COMPILE)._cache_size() == compiled + 1
     assert record["metrics"]["success"] is True
     pts = np.asarray(record["waypoints"])
     np.testing.assert_allclose(pts[0], [2, 2], atol=1e-6)

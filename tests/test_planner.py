@@ -10,7 +10,7 @@ from oracle import ObstacleOracle
 
 import jaxprm
 from jaxprm import PlannerConfig, Status, plan, plan_batch, search
-from jaxprm.planner import _plan_jit
+from jaxprm.planner import _plan_jit, plan_function
 
 START, GOAL = (2.0, 2.0), (27.0, 17.0)
 RADIUS = 0.3
@@ -63,6 +63,54 @@ def test_paths_are_collision_free_and_exact_at_ends(room, method):
         np.testing.assert_allclose(res.cost[i], raw_len, rtol=1e-5)
         assert res.length[i] <= res.raw_length[i] + 1e-4
         assert float(res.min_clearance[i]) > RADIUS
+
+
+def test_fast_compile_gives_the_same_plans(room):
+    # plan_ten's A*-PRM plans, compiled with XLA's older fusion emitters:
+    # the same bits, one compile of its own, none on a second call.
+    grid_map, _ = room
+    default = plan_ten(grid_map, 0, "astar-prm")
+    config = cfg(compiler_options=jaxprm.FAST_COMPILE)
+    assert config != cfg() and config.compiler_options == (
+        ("xla_cpu_use_fusion_emitters", False),
+    )
+    keys = jax.random.split(jax.random.key(0), 10)
+    jitted = plan_function(jaxprm.FAST_COMPILE)
+    before = jitted._cache_size()
+    for _ in range(2):
+        fast = plan_batch(
+            grid_map, [START] * 10, [GOAL] * 10, keys, config, radius=RADIUS
+        )
+    assert jitted._cache_size() == before + 1
+    assert _plan_jit is plan_function(())
+    leaves = jax.tree.leaves(fast), jax.tree.leaves(default)
+    assert len(leaves[0]) == len(leaves[1]) > len(fast)
+    for a, b in zip(*leaves, strict=True):
+        assert np.array_equal(a, b, equal_nan=True)
+
+
+def test_compiler_options_are_checked_before_tracing(room):
+    grid_map, _ = room
+    as_dict = cfg(compiler_options={"xla_cpu_use_fusion_emitters": False})
+    assert as_dict == cfg(compiler_options=jaxprm.FAST_COMPILE)
+    assert hash(as_dict) == hash(cfg(compiler_options=jaxprm.FAST_COMPILE))
+    for bad, message in (
+        ("xla_cpu_use_fusion_emitters", "must be a mapping or"),
+        ({"xla_cpu_ftz": None}, "xla_cpu_ftz=None must be a bool"),
+        ([("a", 1), ("a", 2)], "a is given twice"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            cfg(compiler_options=bad)
+    keys = jax.random.split(jax.random.key(0), 2)
+    for options, message in (
+        ({"xla_no_such_option": True}, "No such compile option"),
+        ({"xla_cpu_use_fusion_emitters": "maybe"}, "not a valid bool"),
+    ):
+        config = cfg(compiler_options=options)
+        jitted = plan_function(config.compiler_options)
+        with pytest.raises(ValueError, match=message):
+            plan_batch(grid_map, [START] * 2, [GOAL] * 2, keys, config)
+        assert jitted._cache_size() == 0
 
 
 @pytest.mark.parametrize("method", ["astar-prm", "prm"])

@@ -20,7 +20,11 @@ from jaxprm import (
     replanning,
     search,
 )
-from jaxprm.replanning import LOCAL_RECHECK_BATCH, _replan_jit
+from jaxprm.replanning import (
+    LOCAL_RECHECK_BATCH,
+    _replan_jit,
+    replan_function,
+)
 
 START, GOAL = (2.0, 2.0), (27.0, 17.0)
 RADIUS = 0.3
@@ -295,6 +299,12 @@ def test_bad_input_raises_before_tracing(scene):
             CONFIG,
             previous_map=GridMap.from_occupancy(np.zeros((5, 5), bool)),
         )
+    bad = dataclasses.replace(
+        CONFIG.planner, compiler_options={"xla_no_such_option": 1}
+    )
+    with pytest.raises(ValueError, match="No such compile option"):
+        replan(rm, new, START, GOAL, key, ReplanConfig(bad))
+    assert replan_function(bad.compiler_options)._cache_size() == 0
 
 
 def _same_roadmaps(a, b):

@@ -2,7 +2,8 @@
 trimmed statistics, .scen parsing, corrupted files and sweep YAML files.
 
 The sweeps run in subprocesses sharing one persistent compilation cache, so
-the planner (one tiny configuration) is compiled once for the whole file.
+the planner (one tiny configuration, with `FAST_COMPILE`) is compiled once
+for the whole file.
 """
 
 from __future__ import annotations
@@ -20,8 +21,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
-from jaxprm import report, sweep
+from jaxprm import FAST_COMPILE, report, sweep
 from jaxprm.map_files import save_movingai_map, save_ros_map
 from jaxprm.maps import GridMap
 from jaxprm.scenarios import load_scenarios, scenario_problem
@@ -70,6 +72,7 @@ def _args(work: Path, out: Path) -> list[str]:
         str(CHUNK),
         "--compile-cache",
         str(work / "jax-cache"),
+        "--fast-compile",
         "--no-progress",
         "--out",
         str(out),
@@ -107,6 +110,8 @@ def test_kill_and_resume_equals_uninterrupted(work, full_run, tmp_path):
     _, full = sweep.read_results(full_run)
     assert len(full) == N_ROWS
     assert all(r["compile_s"] for r in full)
+    fast = '{"compiler_options":{"xla_cpu_use_fusion_emitters":false}}'
+    assert {r["options"] for r in full} == {fast}
 
     # A sweep slowed down after every batched call, killed with SIGKILL as
     # soon as its first chunk is on disk.
@@ -445,6 +450,16 @@ def test_yaml_spec_and_errors(work, tmp_path, capsys):
     wrong = sweep.SweepSpec(**{**spec.to_dict(), "methods": ["rrt"]})
     with pytest.raises(ValueError, match="valid methods: \\['astar-prm'"):
         wrong.check()
+    pairs = sweep.SweepSpec(
+        **{**spec.to_dict(), "options": {"compiler_options": FAST_COMPILE}}
+    )
+    assert pairs.options == {
+        "compiler_options": {"xla_cpu_use_fusion_emitters": False}
+    }
+    again = yaml.safe_load(yaml.safe_dump(pairs.to_dict()))
+    assert sweep.SweepSpec(**again).options == pairs.options
+    with pytest.raises(ValueError, match="must be a mapping or"):
+        sweep.SweepSpec(options={"compiler_options": "fast"})
     opt = sweep.SweepSpec(**{**spec.to_dict(), "options": {"n_nodes": 3}})
     with pytest.raises(ValueError, match="reserved options \\['n_nodes'\\]"):
         opt.check()
