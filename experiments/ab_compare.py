@@ -13,11 +13,13 @@ and compares the plans and the roadmaps' common fields. With `--compile R`
 it times compilation instead: R rounds, each clearing JAX's caches and
 making each package's first call, alternately; it prints what JAX reports
 for tracing, lowering and XLA compilation (as `experiments/bench.py` does).
+`--fast-compile` builds the working tree's plans with `jaxprm.FAST_COMPILE`
+(compare with HEAD for that option alone).
 
     python experiments/ab_compare.py BASE_COMMIT [--batch 64]
         [--calls 21] [--smoothing none] [--nodes 1000] [--method astar-prm]
         [--path-capacity 128] [--replan] [--recheck CAPACITY] [--chunk C]
-        [--compile ROUNDS]
+        [--fast-compile] [--compile ROUNDS]
 """
 
 from __future__ import annotations
@@ -56,11 +58,17 @@ def import_base(commit: str, into: Path):
     return importlib.import_module("jaxprm_base")
 
 
-def chunk_option(pkg, args) -> dict:
-    """The working tree's batch_chunk from --chunk (0: None), if given."""
-    if args.chunk is None or pkg is not jaxprm:
+def tree_options(pkg, args) -> dict:
+    """The working tree's PlannerConfig fields from --chunk (0: None) and
+    --fast-compile, where given (none for the base)."""
+    if pkg is not jaxprm:
         return {}
-    return {"batch_chunk": args.chunk or None}
+    out = {}
+    if args.chunk is not None:
+        out["batch_chunk"] = args.chunk or None
+    if args.fast_compile:
+        out["compiler_options"] = jaxprm.FAST_COMPILE
+    return out
 
 
 def planner_for(pkg, args):
@@ -73,7 +81,7 @@ def planner_for(pkg, args):
         method=args.method,
         path_capacity=args.path_capacity,
         smoothing=args.smoothing,
-        **chunk_option(pkg, args),
+        **tree_options(pkg, args),
     )
     starts = np.tile(start, (args.batch, 1))
     goals = np.tile(goal, (args.batch, 1))
@@ -96,7 +104,7 @@ def replanner_for(pkg, args):
         n_nodes=args.nodes,
         smoothing=args.smoothing,
         keep_roadmap=True,
-        **chunk_option(pkg, args),
+        **tree_options(pkg, args),
     )
     replan_config = pkg.ReplanConfig(config, repair_nodes=32)
     if args.recheck is not None and pkg is jaxprm:
@@ -184,6 +192,11 @@ def main() -> None:
         default=None,
         help="batch_chunk of the working tree's PlannerConfig (0: None, one "
         "vmap; default: its default)",
+    )
+    parser.add_argument(
+        "--fast-compile",
+        action="store_true",
+        help="the working tree's plans compile with jaxprm.FAST_COMPILE",
     )
     parser.add_argument(
         "--compile",

@@ -286,6 +286,10 @@ def worker_jaxprm(spec: dict) -> dict:
         extra["path_capacity"] = spec["path_capacity"]
     if spec.get("smoothing_steps"):
         extra["smoothing_steps"] = spec["smoothing_steps"]
+    if spec.get("fast_compile"):
+        from jaxprm import FAST_COMPILE
+
+        extra["compiler_options"] = FAST_COMPILE
     config = PlannerConfig(
         n_nodes=spec["n_nodes"],
         k_max=spec["k"],
@@ -1424,24 +1428,28 @@ def main(argv=None) -> None:
     batch_results = {}
     # The batch sizes of each method, then the largest A*-PRM batch sharded
     # over the two cores as two host devices (plan_batch's default mesh).
-    # Last, the default pipeline (gradient smoothing, 200 Adam steps) at
+    # Then the default pipeline (gradient smoothing, 200 Adam steps) at
     # batch 64, and the same with 100 steps: the time and path quality to
-    # hold against OMPL's simplified paths.
-    sharded, smoothed = {}, {}
+    # hold against OMPL's simplified paths. Last, A*-PRM at batch 1 and 64
+    # compiled with FAST_COMPILE: its compile time and run time.
+    sharded, smoothed, fast_compiled = {}, {}, {}
     runs = [
-        (m, b, 1, SMOOTHING, None)
+        (m, b, 1, SMOOTHING, None, False)
         for m in ("astar-prm", "prm")
         for b in batches
     ]
     if not args.smoke:
-        runs.append(("astar-prm", max(batches), 2, SMOOTHING, None))
-        runs.append(("astar-prm", 64, 1, "gradient", None))
-        runs.append(("astar-prm", 64, 1, "gradient", 100))
-    for method, batch, devices, smoothing, steps in runs:
+        runs.append(("astar-prm", max(batches), 2, SMOOTHING, None, False))
+        runs.append(("astar-prm", 64, 1, "gradient", None, False))
+        runs.append(("astar-prm", 64, 1, "gradient", 100, False))
+        for b in (1, 64):
+            runs.append(("astar-prm", b, 1, SMOOTHING, None, True))
+    for method, batch, devices, smoothing, steps, fast in runs:
         log(
             f"jaxprm {method} batch {batch}, {devices} device(s), "
             f"smoothing {smoothing!r}"
             + (f", {steps} steps" if steps else "")
+            + (", FAST_COMPILE" if fast else "")
             + " ..."
         )
         spec = dict(
@@ -1454,6 +1462,7 @@ def main(argv=None) -> None:
             devices=devices,
             smoothing=smoothing,
             smoothing_steps=steps,
+            fast_compile=fast,
         )
         res = run_worker("jaxprm", spec, log)
         system = f"jaxprm {method}"
@@ -1463,6 +1472,8 @@ def main(argv=None) -> None:
             system += f", {smoothing} smoothing"
         if steps:
             system += f" ({steps} steps)"
+        if fast:
+            system += ", FAST_COMPILE"
         if res.get("error"):
             rows.append(
                 dict(
@@ -1474,7 +1485,9 @@ def main(argv=None) -> None:
                 )
             )
             continue
-        if smoothing != SMOOTHING:
+        if fast:
+            fast_compiled[(method, batch)] = res
+        elif smoothing != SMOOTHING:
             smoothed[(system, batch)] = res
             quality.append(
                 quality_row(
@@ -1628,7 +1641,14 @@ def main(argv=None) -> None:
     machine["loadavg_end"] = [round(x, 2) for x in os.getloadavg()]
 
     targets = build_targets(
-        rows, baselines, batch_results, growth, quality, sharded, smoothed
+        rows,
+        baselines,
+        batch_results,
+        growth,
+        quality,
+        sharded,
+        smoothed,
+        fast_compiled,
     )
     report = dict(
         mode="smoke" if args.smoke else "quick" if quick else "full",
@@ -1668,7 +1688,14 @@ def main(argv=None) -> None:
 
 
 def build_targets(
-    rows, baselines, batch_results, growth, quality, sharded=None, smoothed=None
+    rows,
+    baselines,
+    batch_results,
+    growth,
+    quality,
+    sharded=None,
+    smoothed=None,
+    fast_compiled=None,
 ) -> list:
     """The BENCHMARKS.md targets beside what this run measured."""
     out = []
@@ -1738,6 +1765,22 @@ def build_targets(
                 f"{min(compiles):.1f}-{max(compiles):.1f} s (JAX's trace, "
                 f"lower and compile; first call - run: "
                 f"{min(estimates):.1f}-{max(estimates):.1f} s)",
+            )
+        )
+    for (method, b), r in sorted((fast_compiled or {}).items()):
+        default = batch_results.get((method, b))
+        slower = (
+            f", {r['ms_per_plan'] / default['ms_per_plan']:.2f}x the "
+            f"default's {default['ms_per_plan']:.2f} ms/plan"
+            if default
+            else ""
+        )
+        out.append(
+            (
+                f"compile time, {method} batch {b} with FAST_COMPILE",
+                "<= 10 s",
+                f"{r['compile_s']:.1f} s; {r['ms_per_plan']:.2f} ms/plan"
+                + slower,
             )
         )
     for system in ("jaxprm astar-prm", "jaxprm prm"):

@@ -3,6 +3,7 @@
 import jaxprm
 
 EXPECTED = {
+    "FAST_COMPILE",
     "ResourceError",
     "batch_mesh",
     "estimate_plan_bytes",
