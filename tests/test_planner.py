@@ -67,7 +67,8 @@ def test_paths_are_collision_free_and_exact_at_ends(room, method):
 
 def test_fast_compile_gives_the_same_plans(room):
     # plan_ten's A*-PRM plans, compiled with XLA's older fusion emitters:
-    # the same bits, one compile of its own, none on a second call.
+    # the same paths and roadmaps, one compile of its own, none on a
+    # second call.
     grid_map, _ = room
     default = plan_ten(grid_map, 0, "astar-prm")
     config = cfg(compiler_options=jaxprm.FAST_COMPILE)
@@ -83,10 +84,16 @@ def test_fast_compile_gives_the_same_plans(room):
         )
     assert jitted._cache_size() == before + 1
     assert _plan_jit is plan_function(())
-    leaves = jax.tree.leaves(fast), jax.tree.leaves(default)
-    assert len(leaves[0]) == len(leaves[1]) > len(fast)
-    for a, b in zip(*leaves, strict=True):
-        assert np.array_equal(a, b, equal_nan=True)
+    for name in fast._fields:
+        leaves = jax.tree.leaves(getattr(fast, name))
+        others = jax.tree.leaves(getattr(default, name))
+        assert len(leaves) == len(others) > 0, name
+        for a, b in zip(leaves, others, strict=True):
+            if name in ("cost_before", "cost_after"):
+                # Eq. 2's sums may round differently in the last bit.
+                np.testing.assert_allclose(a, b, rtol=1e-6)
+            else:
+                assert np.array_equal(a, b, equal_nan=True), name
 
 
 def test_compiler_options_are_checked_before_tracing(room):
