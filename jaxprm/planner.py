@@ -177,7 +177,7 @@ class PlannerConfig:
       compiler_options: XLA options the plan compiles with (`jax.jit`'s
         compiler_options), a mapping or (name, value) pairs, kept as
         sorted pairs. `xla_options.FAST_COMPILE` (`jaxprm.FAST_COMPILE`)
-        shortens a CPU compile by 20-40% for plans about 10-15% slower.
+        shortens a CPU compile by about 20% for plans up to 1.16x slower.
     """
 
     n_nodes: int = 1000

@@ -7,10 +7,12 @@ static configuration: another set of options is another compile, and the
 defaults of every other configuration are untouched.
 
 `FAST_COMPILE` is the set measured in README "Performance": on a CPU it
-switches off XLA's newer fusion emitters, whose per-kernel code
-generation is most of a plan's compile time. The older emitter compiles a
-plan in 20-40% less time; the plans run about 10-15% slower with
-`smoothing="none"`, and the roadmap and shortcut paths keep their bits.
+switches off XLA's newer fusion emitters, whose kernel-by-kernel code
+generation is most of a plan's compile time. The older emitter compiled
+the reference plan in 21-23% less time; its plans ran 1.16x slower with
+`smoothing="none"` and level with gradient smoothing. Paths and roadmaps
+kept their bits; Eq. 2's cost sums and gradient-smoothed paths may differ
+in the last bits.
 """
 
 from __future__ import annotations
