@@ -27,6 +27,8 @@ import jax.custom_batching
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from . import xla_options
+
 BATCH_AXIS = "batch"
 
 
@@ -216,7 +218,7 @@ def sharded_batch_function(
             out_specs=batched,
             check_vma=False,
         ),
-        compiler_options=dict(compiler_options) or None,
+        compiler_options=xla_options.jit_options(compiler_options),
     )
 
 
