@@ -13,8 +13,8 @@ and compares the plans and the roadmaps' common fields. With `--compile R`
 it times compilation instead: R rounds, each clearing JAX's caches and
 making each package's first call, alternately; it prints what JAX reports
 for tracing, lowering and XLA compilation (as `experiments/bench.py` does).
-`--fast-compile` builds the working tree's plans with `jaxprm.FAST_COMPILE`
-(compare with HEAD for that option alone).
+`--fast-compile` builds the working tree's plans (or replans) with
+`jaxprm.FAST_COMPILE` (compare with HEAD for that option alone).
 
     python experiments/ab_compare.py BASE_COMMIT [--batch 64]
         [--calls 21] [--smoothing none] [--nodes 1000] [--method astar-prm]
@@ -58,17 +58,18 @@ def import_base(commit: str, into: Path):
     return importlib.import_module("jaxprm_base")
 
 
-def tree_options(pkg, args) -> dict:
-    """The working tree's PlannerConfig fields from --chunk (0: None) and
-    --fast-compile, where given (none for the base)."""
-    if pkg is not jaxprm:
+def chunk_option(pkg, args) -> dict:
+    """The working tree's batch_chunk from --chunk (0: None), if given."""
+    if args.chunk is None or pkg is not jaxprm:
         return {}
-    out = {}
-    if args.chunk is not None:
-        out["batch_chunk"] = args.chunk or None
-    if args.fast_compile:
-        out["compiler_options"] = jaxprm.FAST_COMPILE
-    return out
+    return {"batch_chunk": args.chunk or None}
+
+
+def fast_compile_option(pkg, args) -> dict:
+    """The working tree's compiler_options from --fast-compile, if given."""
+    if not args.fast_compile or pkg is not jaxprm:
+        return {}
+    return {"compiler_options": jaxprm.FAST_COMPILE}
 
 
 def planner_for(pkg, args):
@@ -81,7 +82,8 @@ def planner_for(pkg, args):
         method=args.method,
         path_capacity=args.path_capacity,
         smoothing=args.smoothing,
-        **tree_options(pkg, args),
+        **chunk_option(pkg, args),
+        **fast_compile_option(pkg, args),
     )
     starts = np.tile(start, (args.batch, 1))
     goals = np.tile(goal, (args.batch, 1))
@@ -104,13 +106,12 @@ def replanner_for(pkg, args):
         n_nodes=args.nodes,
         smoothing=args.smoothing,
         keep_roadmap=True,
-        **tree_options(pkg, args),
+        **chunk_option(pkg, args),
     )
-    replan_config = pkg.ReplanConfig(config, repair_nodes=32)
+    extra = fast_compile_option(pkg, args)
     if args.recheck is not None and pkg is jaxprm:
-        replan_config = pkg.ReplanConfig(
-            config, repair_nodes=32, recheck_capacity=args.recheck
-        )
+        extra["recheck_capacity"] = args.recheck
+    replan_config = pkg.ReplanConfig(config, repair_nodes=32, **extra)
     starts = np.tile(start, (args.batch, 1))
     goals = np.tile(goal, (args.batch, 1))
     keys = jax.random.split(jax.random.key(0), args.batch)
@@ -196,7 +197,7 @@ def main() -> None:
     parser.add_argument(
         "--fast-compile",
         action="store_true",
-        help="the working tree's plans compile with jaxprm.FAST_COMPILE",
+        help="the working tree's plans or replans compile with FAST_COMPILE",
     )
     parser.add_argument(
         "--compile",

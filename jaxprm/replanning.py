@@ -112,16 +112,23 @@ class ReplanConfig:
         re-certifies every edge always. None: N * K // 8 for batches of
         `LOCAL_RECHECK_BATCH` or more, 0 below, where comparing the maps
         costs more than the re-check saves.
+      compiler_options: XLA options the replan compiles with, as in
+        `PlannerConfig.compiler_options`, whose own options serve
+        `plan_batch` only: with `FAST_COMPILE` replans ran 2.1x slower and
+        compiled no faster (README "Performance").
     """
 
     planner: PlannerConfig = PlannerConfig(keep_roadmap=True)
     repair_nodes: int = 32
     warm_start: bool = True
     recheck_capacity: int | None = None
+    compiler_options: xla_options.OptionPairs = ()
 
     def __post_init__(self):
         if not isinstance(self.planner, PlannerConfig):
             raise ValueError("planner must be a PlannerConfig")
+        pairs = xla_options.as_option_pairs(self.compiler_options)
+        object.__setattr__(self, "compiler_options", pairs)
         r = self.repair_nodes
         if not isinstance(r, int | np.integer) or isinstance(r, bool):
             raise ValueError(f"repair_nodes={r!r} must be an int")
@@ -804,6 +811,7 @@ def _prepare(
     """Validates a batch on the host; returns the traced inputs."""
     if not isinstance(config, ReplanConfig):
         raise ValueError("config must be a ReplanConfig")
+    xla_options.check_accepted(config.compiler_options)
     keys, grid_map, map_axis, s, g, plan_params, views = prepare_batch(
         grid_maps, starts, goals, keys, config.planner, **params
     )
@@ -916,7 +924,7 @@ def replan_batch(
         params,
     )
     config = _resolved(config, s.shape[0])
-    run = replan_function(config.planner.compiler_options)
+    run = replan_function(config.compiler_options)
     return run(keys, roadmaps, grid_map, prev, s, g, p, config, axes)
 
 
@@ -1020,6 +1028,6 @@ def replan(
     _check_endpoint("start", start, occ, res, origin, r)
     _check_endpoint("goal", goal, occ, res, origin, r)
     config = _resolved(config, 1)
-    run = replan_function(config.planner.compiler_options)
+    run = replan_function(config.compiler_options)
     out = run(keys, roadmap, gm, prev, s, g, p, config, axes)
     return jax.tree.map(lambda x: x[0], out)

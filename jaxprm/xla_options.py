@@ -1,8 +1,9 @@
 """XLA compiler options of a planner configuration.
 
-`PlannerConfig.compiler_options` holds (name, value) pairs that the
-planner's and replanner's compiled programs are built with (`jax.jit`'s
-`compiler_options`: XLA `DebugOptions` fields). They are part of the
+`PlannerConfig.compiler_options` (and `ReplanConfig.compiler_options`)
+holds (name, value) pairs that the planner's (the replanner's) compiled
+program is built with (`jax.jit`'s `compiler_options`: XLA `DebugOptions`
+fields). They are part of the
 static configuration: another set of options is another compile, and the
 defaults of every other configuration are untouched.
 
@@ -12,7 +13,7 @@ generation is most of a plan's compile time. The older emitter compiled
 the reference plan in 21-23% less time; its plans ran 1.16x slower with
 `smoothing="none"` and level with gradient smoothing. Paths and roadmaps
 kept their bits; Eq. 2's cost sums and gradient-smoothed paths may differ
-in the last bits.
+in the last bits. Replans with it ran 2.1x slower and compiled no faster.
 """
 
 from __future__ import annotations

@@ -299,12 +299,12 @@ def test_bad_input_raises_before_tracing(scene):
             CONFIG,
             previous_map=GridMap.from_occupancy(np.zeros((5, 5), bool)),
         )
-    bad = dataclasses.replace(
-        CONFIG.planner, compiler_options={"xla_no_such_option": 1}
-    )
+    bad = dataclasses.replace(CONFIG, compiler_options={"xla_no_such": 1})
     with pytest.raises(ValueError, match="No such compile option"):
-        replan(rm, new, START, GOAL, key, ReplanConfig(bad))
+        replan(rm, new, START, GOAL, key, bad)
     assert replan_function(bad.compiler_options)._cache_size() == 0
+    with pytest.raises(ValueError, match="must be a mapping or"):
+        dataclasses.replace(CONFIG, compiler_options="fast")
 
 
 def _same_roadmaps(a, b):
