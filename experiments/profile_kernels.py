@@ -10,7 +10,7 @@ frames recorded do not always reach the outer functions, so there are no
 inclusive totals).
 
     python experiments/profile_kernels.py [--replan] [--batch 64]
-        [--smoothing none] [--calls 3] [--top 40]
+        [--smoothing none] [--calls 3] [--top 40] [--fast-compile]
 
 Times are summed over the kernels, so where XLA runs kernels on several
 threads at once the total exceeds the wall time, and the profiler slows
@@ -104,6 +104,11 @@ def main() -> None:
     parser.add_argument("--smoothing", default="none")
     parser.add_argument("--calls", type=int, default=3)
     parser.add_argument("--top", type=int, default=40)
+    parser.add_argument(
+        "--fast-compile",
+        action="store_true",
+        help="profile the program compiled with jaxprm.FAST_COMPILE",
+    )
     args = parser.parse_args()
     module = "replan_vmapped" if args.replan else "plan_vmapped"
     with tempfile.TemporaryDirectory() as tmp:
@@ -128,6 +133,7 @@ def main() -> None:
             batch=args.batch,
             method="astar-prm",
             path_capacity=128,
+            fast_compile=args.fast_compile,
         )
         if args.replan:
             run = ab_compare.replanner_for(jaxprm, options)
