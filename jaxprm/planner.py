@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-import functools
 import math
 from collections.abc import Sequence
 from typing import Any, NamedTuple
@@ -1027,13 +1026,10 @@ def _plan_vmapped(keys, grid_maps, starts, goals, params, config, map_axis):
     )
 
 
-@functools.cache
 def plan_function(compiler_options: xla_options.OptionPairs = ()):
     """The jit-compiled batched planner built with these XLA options."""
-    return jax.jit(
-        _plan_vmapped,
-        static_argnames=("config", "map_axis"),
-        compiler_options=xla_options.jit_options(compiler_options),
+    return xla_options.jit_with(
+        _plan_vmapped, ("config", "map_axis"), compiler_options
     )
 
 

@@ -53,7 +53,6 @@ traced.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from typing import NamedTuple
 
@@ -737,13 +736,10 @@ def _replan_vmapped(
     )
 
 
-@functools.cache
 def replan_function(compiler_options: xla_options.OptionPairs = ()):
     """The jit-compiled batched replanner built with these XLA options."""
-    return jax.jit(
-        _replan_vmapped,
-        static_argnames=("config", "axes"),
-        compiler_options=xla_options.jit_options(compiler_options),
+    return xla_options.jit_with(
+        _replan_vmapped, ("config", "axes"), compiler_options
     )
 
 

@@ -18,6 +18,7 @@ in the last bits. Replans with it ran 2.1x slower and compiled no faster.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 
@@ -84,6 +85,14 @@ def _malformed(value) -> str:
 def jit_options(pairs: OptionPairs) -> dict | None:
     """The pairs as `jax.jit`'s compiler_options (None for none)."""
     return dict(pairs) or None
+
+
+@functools.cache
+def jit_with(fn, static_argnames: tuple[str, ...], pairs: OptionPairs):
+    """`jax.jit(fn)` built with these XLA options, one per (fn, options)."""
+    return jax.jit(
+        fn, static_argnames=static_argnames, compiler_options=jit_options(pairs)
+    )
 
 
 # Option sets XLA has accepted in this process.
