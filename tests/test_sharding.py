@@ -27,15 +27,24 @@ ROOT = Path(__file__).resolve().parents[1]
 # one device in 4 chunks of 2 (one padding problem). "chunked": those
 # one-device chunked plans against one vmap of all 7 on one device. The
 # one-device plans of the replicated map take it as a list of 7 copies, so
-# both one-device chunked runs share a compile: 4 compiles in all.
+# both one-device chunked runs share a compile: 4 compiles in all. Every
+# run compiles with FAST_COMPILE (less compile time), and the script checks
+# that the options reach the sharded program's jax.jit.
 SHARDED_SCRIPT = textwrap.dedent(
     """
     import dataclasses, json
     import jax, numpy as np
     from helpers import seven_problems
-    from jaxprm import PlannerConfig, plan_batch
+    from jaxprm import FAST_COMPILE, PlannerConfig, plan_batch, xla_options
 
     assert len(jax.devices()) == 4, jax.devices()
+    jit_options, options_seen = xla_options.jit_options, []
+
+    def recorded(pairs):
+        options_seen.append(pairs)
+        return jit_options(pairs)
+
+    xla_options.jit_options = recorded
     (one_map, other), starts, goals, keys, radius = seven_problems()
     b = len(starts)
     one_device = jax.devices()[:1]
@@ -55,7 +64,8 @@ SHARDED_SCRIPT = textwrap.dedent(
         assert not fields, fields
 
     cfg = PlannerConfig(
-        n_nodes=64, k_max=6, method="prm", batch_chunk=2, keep_roadmap=True
+        n_nodes=64, k_max=6, method="prm", batch_chunk=2, keep_roadmap=True,
+        compiler_options=FAST_COMPILE,
     )
     verdicts = {}
 
@@ -76,8 +86,10 @@ SHARDED_SCRIPT = textwrap.dedent(
 
     def sharded():
         for (maps, _), single in zip(cases, singles):
+            options_seen.clear()
             out = plan_batch(maps, starts, goals, keys, cfg, radius=radius)
             assert len(out.success.sharding.device_set) == 4
+            assert options_seen == [FAST_COMPILE], options_seen
             out = jax.device_get(out)
             assert out.success.shape == (b,)
             assert single.success.sum() >= 4, single.success
