@@ -14,7 +14,9 @@ point/segment-to-square distances) and a grid search over sub-cells that
 over-approximates the free space; see `check_batch` for the properties.
 The profile is chosen by JAXPRM_FUZZ: "ci" (default: 3 corpora of 1024
 problems) or "nightly" (40 corpora of 2048); JAXPRM_FUZZ_EXAMPLES overrides
-the number of corpora.
+the number of corpora. The corpora are the same in every run unless
+JAXPRM_FUZZ_SEED (an int) is set: then hypothesis draws them from that
+seed, so each seed gives new corpora and the same seed the same ones.
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ from fuzz_maps import (
     pad_to,
 )
 from helpers import TOLERANCE, room_map
-from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis import HealthCheck, Phase, given, seed, settings
 from hypothesis import strategies as st
 from oracle import ExactOracle, free_space_bound, may_connect
 from scipy.sparse import coo_matrix
@@ -53,6 +55,8 @@ PROFILES = {
 }
 PROFILE = PROFILES[os.environ.get("JAXPRM_FUZZ", "ci")]
 EXAMPLES = int(os.environ.get("JAXPRM_FUZZ_EXAMPLES", PROFILE["examples"]))
+SEED = os.environ.get("JAXPRM_FUZZ_SEED")
+SEED = None if SEED is None else int(SEED)
 BATCH = PROFILE["batch"]
 N_MAPS = 64
 SIDE = 32  # every map is padded to SIDE x SIDE cells
@@ -466,16 +470,18 @@ def _easy(b: Batch, i: int, bits: int) -> bool:
 
 FUZZ = settings(
     max_examples=EXAMPLES,
-    derandomize=True,
+    derandomize=SEED is None,
     deadline=None,
     database=None,
     phases=(Phase.explicit, Phase.generate),
     suppress_health_check=list(HealthCheck),
     print_blob=True,
 )
+SEEDED = (lambda test: test) if SEED is None else seed(SEED)
 
 
 @FUZZ
+@SEEDED
 @given(corpus())
 def test_fuzz_planner_against_oracles(data):
     specs, seed = data
