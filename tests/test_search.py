@@ -9,6 +9,13 @@ from scipy.sparse.csgraph import dijkstra
 
 from jaxprm import search
 
+# Jitted once per shape: called eagerly, every operation outside the loops
+# would compile on its own. (test_eager_equals_jit compares the two.)
+relax = jax.jit(
+    search.relax, static_argnums=(2, 3), static_argnames="max_sweeps"
+)
+extract_path = jax.jit(search.extract_path, static_argnums=(1, 2, 3))
+
 
 def random_graph(rng, n=60, k=5, p_missing=0.3):
     nbr = rng.integers(0, n, size=(n, k))
@@ -36,9 +43,7 @@ def scipy_costs(nbr, weight, source):
 def test_costs_equal_dijkstra(seed):
     rng = np.random.default_rng(seed)
     nbr, weight = random_graph(rng)
-    res = jax.jit(search.relax, static_argnums=(2, 3))(
-        jnp.asarray(nbr), jnp.asarray(weight), 0, 1
-    )
+    res = relax(jnp.asarray(nbr), jnp.asarray(weight), 0, 1)
     ref = scipy_costs(nbr, weight, 0)
     got = np.asarray(res.cost, np.float64)
     assert np.array_equal(np.isfinite(got), np.isfinite(ref))
@@ -51,8 +56,8 @@ def test_costs_equal_dijkstra(seed):
 def test_path_cost_matches_and_chain_is_valid(seed):
     rng = np.random.default_rng(seed + 10)
     nbr, weight = random_graph(rng, p_missing=0.1)
-    res = search.relax(jnp.asarray(nbr), jnp.asarray(weight), 0, 1)
-    path = search.extract_path(res.parent, 0, 1, capacity=64)
+    res = relax(jnp.asarray(nbr), jnp.asarray(weight), 0, 1)
+    path = extract_path(res.parent, 0, 1, capacity=64)
     count = int(path.count)
     nodes = np.asarray(path.nodes)[:count]
     assert nodes[0] == 0 and nodes[-1] == 1
@@ -81,13 +86,11 @@ def test_admissible_pruning_keeps_goal_cost():
     nbr = np.argsort(d, axis=1)[:, :6].astype(np.int32)
     weight = np.take_along_axis(d, nbr, 1).astype(np.float32)
     h = np.linalg.norm(xy - xy[1], axis=1).astype(np.float32)
-    plain = search.relax(jnp.asarray(nbr), jnp.asarray(weight), 0, 1)
-    pruned = search.relax(
-        jnp.asarray(nbr), jnp.asarray(weight), 0, 1, jnp.asarray(h)
-    )
+    plain = relax(jnp.asarray(nbr), jnp.asarray(weight), 0, 1)
+    pruned = relax(jnp.asarray(nbr), jnp.asarray(weight), 0, 1, jnp.asarray(h))
     np.testing.assert_allclose(pruned.cost[1], plain.cost[1], rtol=1e-6)
     # Weighted A*: at most eta times optimal.
-    weighted = search.relax(
+    weighted = relax(
         jnp.asarray(nbr), jnp.asarray(weight), 0, 1, jnp.asarray(h), eta=2.0
     )
     assert float(weighted.cost[1]) <= 2.0 * float(plain.cost[1]) + 1e-4
@@ -106,9 +109,8 @@ def test_many_blocks_give_dijkstra_costs_and_valid_parents():
     d, nbr = cKDTree(xy).query(xy, k + 1)
     nbr, weight = nbr[:, 1:].astype(np.int32), d[:, 1:].astype(np.float32)
     h = np.linalg.norm(xy - xy[1], axis=1).astype(np.float32)
-    run = jax.jit(search.relax, static_argnums=(2, 3))
-    plain = run(jnp.asarray(nbr), jnp.asarray(weight), 0, 1)
-    pruned = run(jnp.asarray(nbr), jnp.asarray(weight), 0, 1, jnp.asarray(h))
+    plain = relax(jnp.asarray(nbr), jnp.asarray(weight), 0, 1)
+    pruned = relax(jnp.asarray(nbr), jnp.asarray(weight), 0, 1, jnp.asarray(h))
     ref = scipy_costs(nbr, weight, 0)
     got = np.asarray(plain.cost, np.float64)
     assert np.array_equal(np.isfinite(got), np.isfinite(ref))
@@ -135,17 +137,15 @@ def test_unreachable_and_overflow():
     for a, b in zip(chain[:-1], chain[1:], strict=True):
         nbr[a, 0] = b
     weight = np.where(nbr < n, 1.0, np.inf).astype(np.float32)
-    res = search.relax(jnp.asarray(nbr), jnp.asarray(weight), 0, 1)
+    res = relax(jnp.asarray(nbr), jnp.asarray(weight), 0, 1)
     assert float(res.cost[1]) == 9.0 and np.isinf(float(res.cost[10]))
-    full = search.extract_path(res.parent, 0, 1, capacity=10)
+    full = extract_path(res.parent, 0, 1, capacity=10)
     assert int(full.count) == 10 and not bool(full.overflow)
-    short = search.extract_path(res.parent, 0, 1, capacity=5)
+    short = extract_path(res.parent, 0, 1, capacity=5)
     assert int(short.count) == 0 and bool(short.overflow)
-    none = search.extract_path(res.parent, 0, 10, capacity=5)
+    none = extract_path(res.parent, 0, 10, capacity=5)
     assert int(none.count) == 0 and not bool(none.overflow)
-    capped = search.relax(
-        jnp.asarray(nbr), jnp.asarray(weight), 0, 1, max_sweeps=3
-    )
+    capped = relax(jnp.asarray(nbr), jnp.asarray(weight), 0, 1, max_sweeps=3)
     assert not bool(capped.converged) and int(capped.sweeps) == 3
 
 
@@ -153,7 +153,7 @@ def test_eager_equals_jit():
     rng = np.random.default_rng(42)
     nbr, weight = random_graph(rng, n=20, k=3)
     args = (jnp.asarray(nbr), jnp.asarray(weight), 0, 1)
-    jitted = jax.jit(search.relax, static_argnums=(2, 3))(*args)
+    jitted = relax(*args)
     with jax.disable_jit():
         eager = search.relax(*args)
     np.testing.assert_array_equal(eager.cost, jitted.cost)
@@ -199,9 +199,7 @@ def test_many_crowded_nodes_give_dijkstra_costs_and_smallest_parents():
     nbr[lister, 0] = listed
     weight[lister, 0] = rng.uniform(0.1, 5.0, size=lister.size)
     ref = scipy_costs(nbr, weight, 3)
-    res = jax.jit(search.relax, static_argnums=(2, 3))(
-        jnp.asarray(nbr), jnp.asarray(weight), 3, 1
-    )
+    res = relax(jnp.asarray(nbr), jnp.asarray(weight), 3, 1)
     in_degree = np.bincount(nbr[lister, 0], minlength=n)[hubs]
     assert np.sum(in_degree > k) > search._LAYER_ROWS
     assert in_degree.max() > 4 * k
@@ -223,10 +221,8 @@ def test_hub_with_many_in_edges_and_a_visiting_order():
     nbr[1:, 0] = 7  # every node lists node 7: in-degree ~200 >> width 4
     weight[1:, 0] = rng.uniform(0.1, 5.0, size=199)
     h = rng.uniform(0.0, 0.05, size=200).astype(np.float32)  # admissible
-    res = jax.jit(search.relax, static_argnums=(2, 3))(
-        jnp.asarray(nbr), jnp.asarray(weight), 0, 1, jnp.asarray(h)
-    )
-    free = jax.jit(search.relax, static_argnums=(2, 3))(
+    res = relax(jnp.asarray(nbr), jnp.asarray(weight), 0, 1, jnp.asarray(h))
+    free = relax(
         jnp.asarray(nbr), jnp.asarray(weight), 0, 1, None, 1.0, None,
         priority=jnp.asarray(h),
     )  # fmt: skip
