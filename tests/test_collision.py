@@ -17,6 +17,13 @@ from jaxprm.maps import GridMap
 
 RES, ORIGIN = 0.5, (1.0, -2.0)
 
+# Jitted once per shape and static argument: called eagerly, every
+# operation outside the loops would compile on its own.
+certify = jax.jit(
+    certify_segments,
+    static_argnames=("trace_steps", "dense_samples", "buffer_size", "window"),
+)
+
 
 def make_map(seed, h=30, w=40, density=0.15):
     rng = np.random.default_rng(seed)
@@ -125,10 +132,10 @@ def test_one_cell_corridor_passable_for_quarter_cell_radius():
     b = np.array([[ORIGIN[0] + 0.5 * 39.5 - 0.3, y]], np.float32)
     short_b = np.array([[ORIGIN[0] + 6.0, y]], np.float32)
     r = 0.25 * RES
-    assert bool(certify_segments(m, a, short_b, r).free[0])
-    assert bool(certify_segments(m, a, b, r, dense_samples=256).free[0])
+    assert bool(certify(m, a, short_b, r).free[0])
+    assert bool(certify(m, a, b, r, dense_samples=256).free[0])
     # A radius of half a cell no longer fits.
-    assert not bool(certify_segments(m, a, short_b, 0.5 * RES).free[0])
+    assert not bool(certify(m, a, short_b, 0.5 * RES).free[0])
 
 
 def test_buffer_overflow_rejects_and_flags():
@@ -137,8 +144,8 @@ def test_buffer_overflow_rejects_and_flags():
     a = np.tile(np.array([[ORIGIN[0] + 0.6, y]], np.float32), (4, 1))
     b = np.tile(np.array([[ORIGIN[0] + 6.0, y]], np.float32), (4, 1))
     r = 0.25 * RES
-    roomy = certify_segments(m, a, b, r, buffer_size=4)
-    tight = certify_segments(m, a, b, r, buffer_size=2)
+    roomy = certify(m, a, b, r, buffer_size=4)
+    tight = certify(m, a, b, r, buffer_size=2)
     assert np.asarray(roomy.free).all() and not bool(roomy.overflow)
     assert bool(tight.overflow) and np.asarray(tight.free).sum() == 2
 
@@ -153,7 +160,7 @@ def test_off_map_and_nonfinite_points_are_not_free():
         False,
         True,
     ]
-    seg = certify_segments(
+    seg = certify(
         m,
         jnp.array([[5.0, 5.0], [5.0, 5.0]]),
         jnp.array([[5.0, 12.0], [jnp.inf, 5.0]]),
@@ -178,6 +185,6 @@ def test_random_maps_property(seed, density, radius):
     span = np.array([w, h]) * res
     a = rng.uniform(-0.2 * span, 1.2 * span, size=(64, 2)).astype(np.float32)
     b = rng.uniform(-0.2 * span, 1.2 * span, size=(64, 2)).astype(np.float32)
-    free = np.asarray(certify_segments(m, a, b, radius).free)
+    free = np.asarray(certify(m, a, b, radius).free)
     for i in np.nonzero(free)[0]:
         assert oracle.segment_distance(a[i], b[i]) > radius
