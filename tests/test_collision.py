@@ -21,7 +21,13 @@ RES, ORIGIN = 0.5, (1.0, -2.0)
 # operation outside the loops would compile on its own.
 certify = jax.jit(
     certify_segments,
-    static_argnames=("trace_steps", "dense_samples", "buffer_size", "window"),
+    static_argnames=(
+        "trace_steps",
+        "dense_samples",
+        "buffer_size",
+        "window",
+        "exact_chunk",
+    ),
 )
 
 
@@ -58,9 +64,7 @@ def test_segments_never_accept_collisions(seed, radius):
     rng = np.random.default_rng(100 + seed)
     a = rng.uniform([0, -3], [22, 14], size=(1500, 2)).astype(np.float32)
     b = (a + rng.normal(size=a.shape) * 3).astype(np.float32)
-    check = jax.jit(certify_segments, static_argnames=("buffer_size",))(
-        m, jnp.asarray(a), jnp.asarray(b), radius, buffer_size=1500
-    )
+    check = certify(m, jnp.asarray(a), jnp.asarray(b), radius, buffer_size=1500)
     free = np.asarray(check.free)
     truth = np.array(
         [
@@ -91,9 +95,7 @@ def test_segments_clear_by_a_margin_are_free(seed, radius, trace_steps):
     rng = np.random.default_rng(200 + seed)
     a = rng.uniform([1, -2], [41, 28], size=(1500, 2)).astype(np.float32)
     b = (a + rng.normal(size=a.shape) * 3).astype(np.float32)
-    check = jax.jit(
-        certify_segments, static_argnames=("buffer_size", "trace_steps")
-    )(m, a, b, radius, buffer_size=1500, trace_steps=trace_steps)
+    check = certify(m, a, b, radius, buffer_size=1500, trace_steps=trace_steps)
     free = np.asarray(check.free)
     length = np.linalg.norm(b - a, axis=1)
     slack = 0.5 * length / 31 + 2.2 * RES
@@ -110,12 +112,8 @@ def test_exact_chunk_changes_no_result(buffer_size):
     rng = np.random.default_rng(4)
     a = rng.uniform([0, -3], [22, 14], size=(600, 2)).astype(np.float32)
     b = (a + rng.normal(size=a.shape) * 3).astype(np.float32)
-    run = jax.jit(
-        certify_segments,
-        static_argnames=("buffer_size", "exact_chunk"),
-    )
     checks = [
-        run(m, a, b, 0.125, buffer_size=buffer_size, exact_chunk=chunk)
+        certify(m, a, b, 0.125, buffer_size=buffer_size, exact_chunk=chunk)
         for chunk in (1, 7, 16, 512)
     ]
     assert int(checks[0].buffered) > 40  # several chunks of 16 and of 7
