@@ -1,9 +1,11 @@
 """The `jaxprm` command line.
 
     jaxprm plan [MAP] [--start X Y] [--goal X Y] [--pixels] [--nodes N]
-                [--k K] [--method astar-prm|prm] [--seed S] [--radius R]
+                [--k K] [--method astar-prm|prm]
+                [--heuristic euclidean|manhattan] [--seed S] [--radius R]
                 [--fast-compile] [--out DIR]
     jaxprm render [MAP] [--out DIR]
+    jaxprm sweep ... and jaxprm report ... (see `jaxprm sweep --help`)
 
 With no map, `plan` solves the paper's reference problem on the shipped
 warehouse map and writes DIR/plan.json (inputs, metrics, waypoints) and
