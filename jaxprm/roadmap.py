@@ -214,19 +214,26 @@ def _row_minima(keys: jax.Array, k: int, *, unique: bool):
     keys = rows.reshape(n_tiles, tile, m).transpose(0, 2, 1)  # [tiles, M, T]
     iota = jnp.arange(m, dtype=jnp.int32)[None, :, None]
     taken = jnp.int32(2**31 - 1)
-    lows, firsts = [], []
-    for _ in range(k):
-        low = jnp.min(keys, axis=1, keepdims=True)
-        lows.append(low)
-        if unique:
-            keys = jnp.where(keys == low, taken, keys)
-            continue
-        first = jnp.min(jnp.where(keys == low, iota, m), axis=1, keepdims=True)
-        firsts.append(first)
-        keys = jnp.where(iota == first, taken, keys)
+    # A loop, not k unrolled rounds: the same kernels serve every round,
+    # so XLA generates code for one round instead of k.
+    empty = jnp.zeros((n_tiles, k, tile), jnp.int32)
 
-    def gather(parts):
-        out = jnp.concatenate(parts, axis=1).transpose(0, 2, 1)
+    def one_round(i, state):
+        keys, lows, firsts = state
+        low = jnp.min(keys, axis=1, keepdims=True)
+        lows = jax.lax.dynamic_update_slice(lows, low, (0, i, 0))
+        if unique:
+            return jnp.where(keys == low, taken, keys), lows, firsts
+        first = jnp.min(jnp.where(keys == low, iota, m), axis=1, keepdims=True)
+        firsts = jax.lax.dynamic_update_slice(firsts, first, (0, i, 0))
+        return jnp.where(iota == first, taken, keys), lows, firsts
+
+    _, lows, firsts = jax.lax.fori_loop(
+        0, k, one_round, (keys, empty, empty if not unique else empty[:, :0])
+    )
+
+    def gather(out):
+        out = out.transpose(0, 2, 1)
         return out.reshape(n_tiles * tile, k)[:r].reshape(shape)
 
     return gather(lows), None if unique else gather(firsts)
