@@ -95,8 +95,10 @@ def main() -> None:
             path_capacity=128,
             fast_compile=args.fast_compile,
         )
-        make = ab_compare.replanner_for if args.replan else ab_compare.planner_for
-        run = make(jaxprm, options)
+        if args.replan:
+            run = ab_compare.replanner_for(jaxprm, options)
+        else:
+            run = ab_compare.planner_for(jaxprm, options)
         before = log.stat().st_size
         t0 = time.perf_counter()
         jax.block_until_ready(run(0))
