@@ -228,8 +228,9 @@ def _row_minima(keys: jax.Array, k: int, *, unique: bool):
         firsts = jax.lax.dynamic_update_slice(firsts, first, (0, i, 0))
         return jnp.where(iota == first, taken, keys), lows, firsts
 
+    no_firsts = empty[:, :0]  # unique keys: positions are not kept
     _, lows, firsts = jax.lax.fori_loop(
-        0, k, one_round, (keys, empty, empty if not unique else empty[:, :0])
+        0, k, one_round, (keys, empty, no_firsts if unique else empty)
     )
 
     def gather(out):
