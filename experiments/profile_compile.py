@@ -30,7 +30,8 @@ import tempfile
 import time
 from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
+import profile_kernels
+
 _MODULE = re.compile(r"Compiled LLVM module: (\S+) time: .*?\((\d+) us\)")
 
 
@@ -51,24 +52,13 @@ def module_times(log_text: str) -> list[tuple[str, float]]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--replan", action="store_true")
-    parser.add_argument("--batch", type=int, default=64)
-    parser.add_argument("--smoothing", default="none")
+    profile_kernels.add_problem_options(parser)
     parser.add_argument("--top", type=int, default=30)
-    parser.add_argument(
-        "--fast-compile",
-        action="store_true",
-        help="compile with jaxprm.FAST_COMPILE",
-    )
     args = parser.parse_args()
     module = "replan_vmapped" if args.replan else "plan_vmapped"
     with tempfile.TemporaryDirectory() as tmp:
         dump, log = Path(tmp, "dump"), Path(tmp, "xla.log")
-        os.environ["XLA_FLAGS"] = (
-            os.environ.get("XLA_FLAGS", "")
-            + f" --xla_dump_to={dump} --xla_dump_hlo_as_text"
-            + f" --xla_dump_hlo_module_re=.*{module}.*"
-        )
+        profile_kernels.dump_optimised_program(dump, module)
         os.environ["TF_CPP_MIN_LOG_LEVEL"] = "0"
         os.environ["TF_CPP_VMODULE"] = "ir_compiler=1"
         # XLA logs to file descriptor 2: send it to the log file while JAX
@@ -79,26 +69,7 @@ def main() -> None:
         os.dup2(fd, 2)
         import jax
 
-        import jaxprm
-
-        sys.path.insert(0, str(HERE))
-        import ab_compare
-        import profile_kernels
-
-        options = argparse.Namespace(
-            nodes=1000,
-            smoothing=args.smoothing,
-            chunk=None,
-            recheck=None,
-            batch=args.batch,
-            method="astar-prm",
-            path_capacity=128,
-            fast_compile=args.fast_compile,
-        )
-        if args.replan:
-            run = ab_compare.replanner_for(jaxprm, options)
-        else:
-            run = ab_compare.planner_for(jaxprm, options)
+        run = profile_kernels.reference_run(args)
         before = log.stat().st_size
         t0 = time.perf_counter()
         jax.block_until_ready(run(0))

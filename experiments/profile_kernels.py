@@ -97,48 +97,65 @@ def kernel_times(trace_dir: Path) -> list[tuple[str, float]]:
     ]
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def add_problem_options(parser: argparse.ArgumentParser) -> None:
+    """The options that choose the profiled call (see `reference_run`)."""
     parser.add_argument("--replan", action="store_true")
     parser.add_argument("--batch", type=int, default=64)
     parser.add_argument("--smoothing", default="none")
-    parser.add_argument("--calls", type=int, default=3)
-    parser.add_argument("--top", type=int, default=40)
     parser.add_argument(
         "--fast-compile",
         action="store_true",
         help="profile the program compiled with jaxprm.FAST_COMPILE",
     )
+
+
+def dump_optimised_program(dump: Path, module: str) -> None:
+    """Has XLA write the optimised HLO of `module` as text under `dump`
+    (call before JAX starts)."""
+    os.environ["XLA_FLAGS"] = (
+        os.environ.get("XLA_FLAGS", "")
+        + f" --xla_dump_to={dump} --xla_dump_hlo_as_text"
+        + f" --xla_dump_hlo_module_re=.*{module}.*"
+    )
+
+
+def reference_run(args):
+    """A function of a call number: the reference problem's plan_batch
+    (or, with args.replan, replan_batch after the local change) at
+    args.batch, as `experiments/ab_compare.py` times it."""
+    import jaxprm
+
+    sys.path.insert(0, str(HERE))
+    import ab_compare
+
+    options = argparse.Namespace(
+        nodes=1000,
+        smoothing=args.smoothing,
+        chunk=None,
+        recheck=None,
+        batch=args.batch,
+        method="astar-prm",
+        path_capacity=128,
+        fast_compile=args.fast_compile,
+    )
+    if args.replan:
+        return ab_compare.replanner_for(jaxprm, options)
+    return ab_compare.planner_for(jaxprm, options)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_problem_options(parser)
+    parser.add_argument("--calls", type=int, default=3)
+    parser.add_argument("--top", type=int, default=40)
     args = parser.parse_args()
     module = "replan_vmapped" if args.replan else "plan_vmapped"
     with tempfile.TemporaryDirectory() as tmp:
         dump, trace = Path(tmp, "dump"), Path(tmp, "trace")
-        os.environ["XLA_FLAGS"] = (
-            os.environ.get("XLA_FLAGS", "")
-            + f" --xla_dump_to={dump} --xla_dump_hlo_as_text"
-            + f" --xla_dump_hlo_module_re=.*{module}.*"
-        )
+        dump_optimised_program(dump, module)
         import jax
 
-        import jaxprm
-
-        sys.path.insert(0, str(HERE))
-        import ab_compare
-
-        options = argparse.Namespace(
-            nodes=1000,
-            smoothing=args.smoothing,
-            chunk=None,
-            recheck=None,
-            batch=args.batch,
-            method="astar-prm",
-            path_capacity=128,
-            fast_compile=args.fast_compile,
-        )
-        if args.replan:
-            run = ab_compare.replanner_for(jaxprm, options)
-        else:
-            run = ab_compare.planner_for(jaxprm, options)
+        run = reference_run(args)
         for i in range(2):  # compile, then one warm call
             jax.block_until_ready(run(i))
         t0 = time.perf_counter()
