@@ -286,6 +286,10 @@ def worker_jaxprm(spec: dict) -> dict:
         extra["path_capacity"] = spec["path_capacity"]
     if spec.get("smoothing_steps"):
         extra["smoothing_steps"] = spec["smoothing_steps"]
+    if spec.get("learning_rate"):
+        import optax
+
+        extra["optimizer"] = optax.adam(spec["learning_rate"])
     if spec.get("fast_compile"):
         from jaxprm import FAST_COMPILE
 
@@ -1428,27 +1432,32 @@ def main(argv=None) -> None:
     batch_results = {}
     # The batch sizes of each method, then the largest A*-PRM batch sharded
     # over the two cores as two host devices (plan_batch's default mesh).
-    # Then the default pipeline (gradient smoothing, 200 Adam steps) at
-    # batch 64, and the same with 100 steps: the time and path quality to
-    # hold against OMPL's simplified paths. Last, A*-PRM at batch 1 and 64
-    # compiled with FAST_COMPILE: its compile time and run time.
+    # Then the default pipeline (gradient smoothing, 200 Adam steps of 0.1
+    # m) at batch 64, the same with 100 steps, and 50 steps of 0.2 m: the
+    # time and path quality to hold against OMPL's simplified paths. Last,
+    # A*-PRM at batch 1 and 64 compiled with FAST_COMPILE: its compile time
+    # and run time. Each run: (method, batch, devices, smoothing, steps,
+    # Adam step size in metres, FAST_COMPILE); None: the default.
     sharded, smoothed, fast_compiled = {}, {}, {}
     runs = [
-        (m, b, 1, SMOOTHING, None, False)
+        (m, b, 1, SMOOTHING, None, None, False)
         for m in ("astar-prm", "prm")
         for b in batches
     ]
     if not args.smoke:
-        runs.append(("astar-prm", max(batches), 2, SMOOTHING, None, False))
-        runs.append(("astar-prm", 64, 1, "gradient", None, False))
-        runs.append(("astar-prm", 64, 1, "gradient", 100, False))
+        big = max(batches)
+        runs.append(("astar-prm", big, 2, SMOOTHING, None, None, False))
+        runs.append(("astar-prm", 64, 1, "gradient", None, None, False))
+        runs.append(("astar-prm", 64, 1, "gradient", 100, None, False))
+        runs.append(("astar-prm", 64, 1, "gradient", 50, 0.2, False))
         for b in (1, 64):
-            runs.append(("astar-prm", b, 1, SMOOTHING, None, True))
-    for method, batch, devices, smoothing, steps, fast in runs:
+            runs.append(("astar-prm", b, 1, SMOOTHING, None, None, True))
+    for method, batch, devices, smoothing, steps, rate, fast in runs:
         log(
             f"jaxprm {method} batch {batch}, {devices} device(s), "
             f"smoothing {smoothing!r}"
             + (f", {steps} steps" if steps else "")
+            + (f" of {rate:g} m" if rate else "")
             + (", FAST_COMPILE" if fast else "")
             + " ..."
         )
@@ -1462,6 +1471,7 @@ def main(argv=None) -> None:
             devices=devices,
             smoothing=smoothing,
             smoothing_steps=steps,
+            learning_rate=rate,
             fast_compile=fast,
         )
         res = run_worker("jaxprm", spec, log)
@@ -1471,7 +1481,7 @@ def main(argv=None) -> None:
         if smoothing != SMOOTHING:
             system += f", {smoothing} smoothing"
         if steps:
-            system += f" ({steps} steps)"
+            system += f" ({steps} steps" + (f" of {rate:g} m)" if rate else ")")
         if fast:
             system += ", FAST_COMPILE"
         if res.get("error"):
