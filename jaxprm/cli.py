@@ -3,6 +3,8 @@
     jaxprm plan [MAP] [--start X Y] [--goal X Y] [--pixels] [--nodes N]
                 [--k K] [--method astar-prm|prm]
                 [--heuristic euclidean|manhattan] [--seed S] [--radius R]
+                [--smoothing gradient|bspline|none] [--smoothing-steps S]
+                [--smoothing-rate M] [--option NAME=VALUE ...]
                 [--fast-compile] [--out DIR]
     jaxprm render [MAP] [--out DIR]
     jaxprm sweep ... and jaxprm report ... (see `jaxprm sweep --help`)
@@ -77,16 +79,54 @@ def _to_jsonable(x):
     return [v if np.isfinite(v) else None for v in out.reshape(-1).tolist()]
 
 
-def cmd_plan(args) -> int:
-    import jax
+# PlannerConfig fields that `plan` sets from its own flags.
+_PLAN_FLAG_FIELDS = {
+    "n_nodes": "--nodes",
+    "k_max": "--k",
+    "method": "--method",
+    "heuristic": "--heuristic",
+    "smoothing": "--smoothing",
+    "smoothing_steps": "--smoothing-steps",
+    "optimizer": "--smoothing-rate",
+    "compiler_options": "--fast-compile",
+    "keep_roadmap": None,
+}
 
-    from . import map_files, plot
-    from .planner import PlannerConfig, describe, plan
+
+def _plan_config(args):
+    """(`PlannerConfig` of `plan`'s flags and `--option` items, the
+    items as {name: value})."""
+    import dataclasses
+
+    from .planner import PlannerConfig
+    from .sweep import parse_options
     from .xla_options import FAST_COMPILE
 
-    map_path = Path(args.map) if args.map else _default_map()
-    grid_map = map_files.load_map(map_path)
-    start, goal = _endpoints(args, grid_map, map_path)
+    options = parse_options(args.option_list or [])
+    fields = {f.name for f in dataclasses.fields(PlannerConfig)}
+    for name in options:
+        if name not in fields:
+            raise CliError(
+                f"--option {name}: PlannerConfig has no field {name!r}"
+            )
+        if name in _PLAN_FLAG_FIELDS:
+            flag = _PLAN_FLAG_FIELDS[name]
+            raise CliError(
+                f"--option {name}: "
+                + (f"use {flag}" if flag else "set by `jaxprm plan` itself")
+            )
+    extra = {}
+    if args.smoothing is not None:
+        extra["smoothing"] = args.smoothing
+    if args.smoothing_steps is not None:
+        extra["smoothing_steps"] = args.smoothing_steps
+    if args.smoothing_rate is not None:
+        rate = args.smoothing_rate
+        if not (np.isfinite(rate) and rate > 0):
+            raise CliError(f"--smoothing-rate={rate:g} must be > 0 (metres)")
+        import optax
+
+        extra["optimizer"] = optax.adam(rate)
     config = PlannerConfig(
         n_nodes=args.nodes,
         k_max=args.k,
@@ -94,7 +134,22 @@ def cmd_plan(args) -> int:
         heuristic=args.heuristic,
         keep_roadmap=True,
         compiler_options=FAST_COMPILE if args.fast_compile else (),
+        **extra,
+        **options,
     )
+    return config, options
+
+
+def cmd_plan(args) -> int:
+    import jax
+
+    from . import map_files, plot
+    from .planner import describe, plan
+
+    map_path = Path(args.map) if args.map else _default_map()
+    config, options = _plan_config(args)
+    grid_map = map_files.load_map(map_path)
+    start, goal = _endpoints(args, grid_map, map_path)
     key = jax.random.key(args.seed)
     t0 = time.perf_counter()
     result = plan(grid_map, start, goal, key, config, radius=args.radius)
@@ -125,6 +180,10 @@ def cmd_plan(args) -> int:
             "heuristic": args.heuristic,
             "seed": args.seed,
             "radius": args.radius,
+            "smoothing": config.smoothing,
+            "smoothing_steps": config.smoothing_steps,
+            "smoothing_rate": args.smoothing_rate,
+            "options": options,
             "fast_compile": args.fast_compile,
         },
         "metrics": metrics,
@@ -134,7 +193,7 @@ def cmd_plan(args) -> int:
         "raw_waypoints": np.asarray(result.raw_waypoints(), float).tolist(),
     }
     tmp = out / "plan.json.tmp"
-    tmp.write_text(json.dumps(record, indent=2))
+    tmp.write_text(json.dumps(record, indent=2, default=str))
     os.replace(tmp, out / "plan.json")
     plot.render_plan_png(
         grid_map,
@@ -191,6 +250,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--heuristic", default="euclidean")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--radius", type=float, default=0.5, help="metres")
+    p.add_argument(
+        "--smoothing",
+        choices=("gradient", "bspline", "none"),
+        help="path smoother (default gradient: Eq. 2 by Adam)",
+    )
+    p.add_argument(
+        "--smoothing-steps",
+        type=int,
+        metavar="S",
+        help="Adam steps of the gradient smoother (default 200)",
+    )
+    p.add_argument(
+        "--smoothing-rate",
+        type=float,
+        metavar="M",
+        help="Adam step size of the gradient smoother, metres (default 0.1)",
+    )
+    p.add_argument(
+        "--option",
+        dest="option_list",
+        action="append",
+        metavar="NAME=VALUE",
+        help="another PlannerConfig field (repeatable), e.g. k_rule=paper",
+    )
     p.add_argument(
         "--fast-compile",
         action="store_true",

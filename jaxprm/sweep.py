@@ -1278,17 +1278,29 @@ def spec_from_args(args: argparse.Namespace) -> SweepSpec:
             base[name] = value
     if args.option_list:
         options = dict(base.get("options") or {})
-        for item in args.option_list:
-            name, sep, text = item.partition("=")
-            if not sep or not name:
-                raise ValueError(f"--option {item!r} must be NAME=VALUE")
-            options[name.strip()] = yaml.safe_load(text)
+        options.update(parse_options(args.option_list))
         base["options"] = options
     if args.fast_compile:
         options = dict(base.get("options") or {})
         options["compiler_options"] = dict(xla_options.FAST_COMPILE)
         base["options"] = options
     return SweepSpec(**base)
+
+
+def parse_options(items: Sequence[str]) -> dict[str, Any]:
+    """{name: value} of command-line `--option NAME=VALUE` items, each
+    value read as YAML (`smoothing_steps=50` gives the int 50).
+
+    Raises:
+      ValueError: for an item without a name and an "=".
+    """
+    options = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or not name.strip():
+            raise ValueError(f"--option {item!r} must be NAME=VALUE")
+        options[name.strip()] = yaml.safe_load(text)
+    return options
 
 
 def _one_line(e: BaseException) -> str:

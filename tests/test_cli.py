@@ -2,11 +2,12 @@
 
 import json
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from jaxprm import FAST_COMPILE, save_ros_map
-from jaxprm.cli import main
+from jaxprm.cli import _plan_config, build_parser, main
 from jaxprm.planner import plan_function
 
 
@@ -61,6 +62,33 @@ def test_plan_writes_json_and_png(small_map, tmp_path, capsys):
     assert "success=True" in capsys.readouterr().out
 
 
+def test_plan_smoothing_flags_and_options(small_map, tmp_path):
+    """--smoothing none returns the shortcut path unsmoothed; the smoother's
+    flags and --option items reach the PlannerConfig and the JSON."""
+    base = ["plan", str(small_map), "--start", "2", "2", "--goal", "17",
+            "12", "--nodes", "128", "--k", "8", "--radius", "0.3"]  # fmt: skip
+    out = tmp_path / "none"
+    assert main([*base, "--smoothing", "none", "--out", str(out)]) == 0
+    record = json.loads((out / "plan.json").read_text())
+    metrics = record["metrics"]
+    assert record["inputs"]["smoothing"] == "none"
+    assert metrics["success"] is True and metrics["smoothed"] is False
+    assert metrics["length"] == metrics["shortcut_length"]
+
+    args = ["--smoothing-steps", "7", "--smoothing-rate", "0.05"]
+    args += ["--option", "k_rule=paper", "--option", "num_waypoints=16"]
+    parsed = build_parser().parse_args([*base, *args])
+    config, options = _plan_config(parsed)
+    assert options == {"k_rule": "paper", "num_waypoints": 16}
+    assert (config.smoothing_steps, config.k_rule) == (7, "paper")
+    assert config.num_waypoints == 16 and config.keep_roadmap
+    # The optimiser is Adam with the given step: its first update of a
+    # gradient g is -0.05 * sign(g).
+    grad = jnp.array([1.0, -2.0])
+    step, _ = config.optimizer.update(grad, config.optimizer.init(grad))
+    np.testing.assert_allclose(step, [-0.05, 0.05], rtol=1e-5)
+
+
 def test_render_writes_png(small_map, tmp_path):
     assert main(["render", str(small_map), "--out", str(tmp_path)]) == 0
     assert (tmp_path / "map.png").stat().st_size > 1000
@@ -85,6 +113,12 @@ def test_render_writes_png(small_map, tmp_path):
             "method='rrt'",
         ),
         (["--start", "2", "2"], "--goal is required"),
+        (["--option", "bogus=1"], "PlannerConfig has no field 'bogus'"),
+        (["--option", "n_nodes=5"], "--option n_nodes: use --nodes"),
+        (["--option", "k_rule"], "must be NAME=VALUE"),
+        (["--option", "k_rule=5"], "k_rule=5 must be one of"),
+        (["--smoothing-rate", "0"], "--smoothing-rate=0 must be > 0"),
+        (["--smoothing-steps", "0"], "smoothing_steps=0 is too small"),
     ],
 )
 def test_bad_input_prints_one_line_and_exits_2(
