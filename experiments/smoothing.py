@@ -10,9 +10,13 @@ One command runs everything and writes experiments/results/smoothing/::
    problems in one batched call, and compares per map
 
    * shortcut: the planner's certified shortcut path;
-   * bspline: `bspline_path` (128 samples) over the shortcut path,
-     certified segment by segment with the planner's radius (fallback to
-     the shortcut path where that fails, counted);
+   * bspline: the pipeline's B-spline smoother (`certified_bspline`,
+     `PlannerConfig.bspline_rounds` rounds of OMPL's corner-cutting rule,
+     each move certified) over the shortcut path resampled to 128
+     waypoints that keep its vertices, then certified segment by segment
+     with the planner's radius (fallback to the shortcut path where that
+     fails, counted); beside it, uncertified, the clamped cubic B-spline
+     of the shortcut path's vertices (`bspline_path`, the global fit);
    * gradient: `resample_path` to 128 waypoints, `smooth_path` (200 adam
      steps, DEFAULT_WEIGHTS, radius = planner radius), then the same
      certification and fallback.
@@ -62,6 +66,8 @@ from jaxprm.smoothing import (
     DEFAULT_WEIGHTS,
     SmoothingWeights,
     bspline_path,
+    certified_bspline,
+    resample_keeping_vertices,
     resample_path,
     smooth_path,
     trajectory_cost,
@@ -70,6 +76,7 @@ from jaxprm.smoothing import (
 ROOT = Path(__file__).resolve().parents[1]
 OUT_DIR = ROOT / "experiments" / "results" / "smoothing"
 METHODS = ("shortcut", "bspline", "gradient")
+BSPLINE_ROUNDS = jaxprm.PlannerConfig().bspline_rounds
 PLAN_KEYS = (
     "success",
     "path",
@@ -177,16 +184,24 @@ def shortcut_batch(grid_map, paths, counts, radius, *, m: int):
 
 @functools.partial(jax.jit, static_argnames=("m",))
 def bspline_batch(grid_map, paths, counts, radius, *, m: int):
-    """B-spline of each shortcut path, certified, with fallback.
+    """Certified B-spline smoothing of each shortcut path, with fallback.
 
     Returns:
       (points [B, S, 2], counts [B], certified [B], metrics, cost [B],
-      metrics of the uncertified spline, its cost [B]), S = max(P, m).
+      metrics of the uncertified global spline, its cost [B], whether it
+      passes the certificate [B]), S = max(P, m).
     """
     size = max(paths.shape[1], m)
 
+    def segments_free(a, b):
+        return certify_segments(
+            grid_map, a, b, radius, buffer_size=a.shape[0]
+        ).free
+
     def one(points, count):
-        q = bspline_path(points, count, m)
+        on_path = resample_keeping_vertices(points, count, m)
+        q = certified_bspline(on_path, segments_free, BSPLINE_ROUNDS)
+        spline = bspline_path(points, count, m)
         m_count = jnp.int32(m)
         ok = _chain_free(grid_map, q, radius)
         fb = _pad_path(points, count, size)
@@ -198,8 +213,9 @@ def bspline_batch(grid_map, paths, counts, radius, *, m: int):
             ok,
             _metrics(grid_map, out, n),
             _eq2_cost(grid_map, out, n, radius, m),
-            _metrics(grid_map, q, m_count),
-            _eq2_cost(grid_map, q, m_count, radius, m),
+            _metrics(grid_map, spline, m_count),
+            _eq2_cost(grid_map, spline, m_count, radius, m),
+            _chain_free(grid_map, spline, radius),
         )
 
     return jax.vmap(one)(paths, counts)
@@ -713,7 +729,7 @@ def compare_methods(problems, plans, args):
                 ok, gr[3], np.asarray(gr[4]), sc_cost, geo, np.asarray(gr[2])
             ),
             "bspline_raw": _stats(
-                ok, bs[5], np.asarray(bs[6]), sc_cost, geo, np.asarray(bs[2])
+                ok, bs[5], np.asarray(bs[6]), sc_cost, geo, np.asarray(bs[7])
             ),
         }
         rows["bspline_raw"]["time"] = dict(first=t_bs1, run=t_bs2)
@@ -1211,7 +1227,11 @@ def write_table(problems, summary, tune, meta, path):
         "off, so its `path` is the certified shortcut path), "
         f"{meta['seeds']} seeds per map (key = seed, the same for every "
         "map), one `plan_batch` call per map. "
-        f"Smoothers: B-spline with {meta['waypoints']} samples; gradient: "
+        f"Smoothers: B-spline: the shortcut path resampled to "
+        f"{meta['waypoints']} waypoints that keep its vertices, then "
+        f"{BSPLINE_ROUNDS} rounds of OMPL's corner-cutting rule, each move "
+        'certified (`certified_bspline`, as `smoothing="bspline"` runs '
+        "it); gradient: "
         f"resample to {meta['waypoints']} waypoints, {meta['steps']} adam "
         "steps of 0.1 m, DEFAULT_WEIGHTS (w1, w2, w3) = (1, 16, 4), radius "
         "= planner radius. Both are certified segment by segment "
@@ -1255,9 +1275,10 @@ def write_table(problems, summary, tune, meta, path):
             time_txt = f"{t['run']:.2f} ({t['first']:.1f})"
             if method == "shortcut":
                 time_txt = "plan " + time_txt
-            label = dict(bspline_raw="bspline, uncertified*").get(
-                method, method
-            )
+            label = dict(
+                bspline=f"bspline ({BSPLINE_ROUNDS} certified rounds)",
+                bspline_raw="`bspline_path`, uncertified*",
+            ).get(method, method)
             lines.append(
                 f"| {label} | {s['success']}/{s['n']} | {s['fallback']} | "
                 f"{_f(s['length'], '{:.2f}')} | {_f(s['ratio'], '{:.4f}')} | "
@@ -1271,9 +1292,10 @@ def write_table(problems, summary, tune, meta, path):
         fg = rows.get("from_geodesic")
         lines += [
             "",
-            "\\* the raw spline, before certification: not a valid output; "
-            "its *fallback* column counts the splines that failed "
-            "certification.",
+            "\\* the clamped cubic B-spline of the shortcut path's vertices "
+            "(`bspline_path`, the global fit, for comparison), before "
+            "certification: not a valid output; its *fallback* column counts "
+            "the splines that fail certification.",
         ]
         if fg:
             lines += [

@@ -52,6 +52,8 @@ from .search import relax as relax
 from .sharding import batch_mesh as batch_mesh
 from .smoothing import SmoothingWeights as SmoothingWeights
 from .smoothing import bspline_path as bspline_path
+from .smoothing import certified_bspline as certified_bspline
+from .smoothing import resample_keeping_vertices as resample_keeping_vertices
 from .smoothing import resample_path as resample_path
 from .smoothing import smooth_path as smooth_path
 from .smoothing import trajectory_cost as trajectory_cost
@@ -81,6 +83,7 @@ __all__ = [
     "TimedMap",
     "__version__",
     "bspline_path",
+    "certified_bspline",
     "certify_segments",
     "check_timed",
     "clearance_lower_bound",
@@ -100,6 +103,7 @@ __all__ = [
     "relax",
     "replan",
     "replan_batch",
+    "resample_keeping_vertices",
     "resample_path",
     "run_sweep",
     "save_movingai_map",

@@ -160,10 +160,13 @@ class PlannerConfig:
         Kavraki's Lazy PRM: roadmap without edge checks, certify the found
         path, drop colliding edges, search again).
       smoothing: path post-processing stage 2 (paper II.C(3).2):
-        "gradient" (default: Eq. 2 minimised with optax), "bspline" (a
-        clamped cubic B-spline through the shortcut path) or "none".
+        "gradient" (default: Eq. 2 minimised with optax), "bspline"
+        (OMPL's B-spline corner cutting with every move certified:
+        `smoothing.certified_bspline`) or "none".
       num_waypoints: M, waypoints of a smoothed path.
       smoothing_steps: optimiser steps of the gradient smoother.
+      bspline_rounds: rounds of the "bspline" smoother (each moves every
+        interior waypoint once, where its new segments are certified).
       optimizer: an `optax.GradientTransformation` (default adam with
         `smoothing.DEFAULT_LEARNING_RATE`); compared by identity, so reuse
         one object to avoid recompiles.
@@ -201,6 +204,7 @@ class PlannerConfig:
     smoothing: str = "gradient"
     num_waypoints: int = 128
     smoothing_steps: int = 200
+    bspline_rounds: int = 16
     optimizer: Any = None
     keep_roadmap: bool = False
     batch_chunk: int | None = DEFAULT_BATCH_CHUNK
@@ -273,7 +277,7 @@ def check_config(config: PlannerConfig) -> None:
         raise ValueError(
             f"smoothing={config.smoothing!r} must be one of {SMOOTHERS}"
         )
-    for name in ("num_waypoints", "smoothing_steps"):
+    for name in ("num_waypoints", "smoothing_steps", "bspline_rounds"):
         value = getattr(config, name)
         if not _is_int(value) or value < (3 if name == "num_waypoints" else 1):
             raise ValueError(f"{name}={value!r} is too small or not an int")
@@ -482,14 +486,16 @@ def _pad_path(points: jax.Array, count: jax.Array, capacity: int):
 def _smoother(config):
     """The per-problem smoothing arithmetic of `_smooth_stage`.
 
-    Returns fn(grid_map, points, count, weights, radius) -> (candidate
-    [M, 2], cost_before, cost_candidate), run one problem at a time under
-    vmap so its bits do not depend on the batch (see
-    `sharding.one_problem_at_a_time`); the certificate is applied outside.
+    Returns fn(grid_map, points, count, weights, radius, field) ->
+    (candidate [M, 2], cost_before, cost_candidate), run one problem at a
+    time under vmap so its bits do not depend on the batch (see
+    `sharding.one_problem_at_a_time`); `field` is the certificate's
+    `collision.collision_field` or None. The whole candidate is certified
+    outside (the "bspline" smoother also certifies each of its moves).
     """
     m = config.num_waypoints
 
-    def smooth_one(grid_map, points, count, weights, radius):
+    def smooth_one(grid_map, points, count, weights, radius, field):
         count = jnp.maximum(count, 1)
         before = smoothing.resample_path(points, count, m)
 
@@ -515,7 +521,25 @@ def _smoother(config):
         cost_before = cost_fn(before)
         if config.smoothing == "none":
             return before, cost_before, cost_before
-        candidate = smoothing.bspline_path(points, count, m)
+
+        def segments_free(a, b):
+            return certify_segments(
+                grid_map,
+                a,
+                b,
+                radius,
+                trace_steps=config.trace_steps,
+                dense_samples=config.dense_samples,
+                buffer_size=a.shape[0],
+                window=config.window,
+                exact_chunk=PATH_EXACT_CHUNK,
+                field=field,
+            ).free
+
+        on_path = smoothing.resample_keeping_vertices(points, count, m)
+        candidate = smoothing.certified_bspline(
+            on_path, segments_free, config.bspline_rounds
+        )
         return candidate, cost_before, cost_fn(candidate)
 
     return sharding.one_problem_at_a_time(smooth_one)
@@ -539,7 +563,7 @@ def _smooth_stage(
     capacity = max(config.path_capacity, m)
     has_path = count >= 2
     candidate, cost_before, cost_candidate = _smoother(config)(
-        grid_map, points, count, params.weights, params.radius
+        grid_map, points, count, params.weights, params.radius, field
     )
     shortcut = _pad_path(points, count, capacity)
     if config.smoothing == "none":

@@ -63,8 +63,12 @@ vmapped over a batch::
     result = smooth_path(waypoints, grid_map, radius=r)
     # certify result.waypoints (collision.certify_segments) before use
 
-`bspline_path` is the alternative, optimisation-free smoother: a clamped
-uniform cubic B-spline with the path's vertices as control points.
+`certified_bspline` is the alternative, optimisation-free smoother
+(`smoothing="bspline"` in the planner): OMPL's B-spline corner cutting on
+the shortcut path resampled with its vertices kept
+(`resample_keeping_vertices`), each move certified. `bspline_path` is the
+global fit without obstacles: a clamped uniform cubic B-spline with the
+path's vertices as control points.
 """
 
 from __future__ import annotations
@@ -73,6 +77,7 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 
 from .maps import GridMap, bilinear_cell, safe_norm, sdf_at
@@ -499,6 +504,110 @@ def resample_path(points: jax.Array, count, num_waypoints: int) -> jax.Array:
     t = jnp.where(has_length, jnp.clip(t, 0.0, 1.0), 0.0)
     out = pts[i] + t[:, None] * (pts[i + 1] - pts[i])
     return out.at[0].set(first).at[-1].set(last)
+
+
+def resample_keeping_vertices(
+    points: jax.Array, count, num_waypoints: int
+) -> jax.Array:
+    """M points along a padded polyline, its vertices among them.
+
+    Vertex j (arc length s_j of the total L) goes to index j + round((M -
+    count) s_j / L), and the points between two vertices are evenly spaced
+    on their segment: every point lies on the polyline, each new segment
+    is part of an old one, so a certified free path stays free. With count
+    > M the vertices do not fit and the points are `resample_path`'s,
+    which cut the corners.
+
+    Args:
+      points: [P, 2] float32 world metres; entries >= count are ignored.
+      count: [] int32, valid vertices (>= 1).
+      num_waypoints: static M >= 2.
+
+    Returns:
+      [M, 2] float32; the vertices (count <= M) and both ends exact.
+
+    Examples:
+      >>> import jax.numpy as jnp
+      >>> pts = jnp.array([[0.0, 0.0], [3.0, 0.0], [3.0, 1.0]])
+      >>> resample_keeping_vertices(pts, 3, 5).tolist()
+      [[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [3.0, 1.0]]
+    """
+    _check_path(points, count, num_waypoints)
+    pts, count = _clean(points, count)
+    p, m = pts.shape[0], num_waypoints
+    first, last = pts[0], pts[count - 1]
+    if p == 1:
+        return jnp.broadcast_to(first, (m, 2))
+    seg = safe_norm(pts[1:] - pts[:-1])  # padding segments have length 0
+    cum = jnp.concatenate([jnp.zeros((1,), seg.dtype), jnp.cumsum(seg)])
+    total = cum[-1]
+    j = jnp.arange(p, dtype=jnp.int32)
+    by_index = j.astype(seg.dtype) / jnp.maximum(count - 1, 1)
+    share = jnp.where(
+        total > 0, cum / jnp.where(total > 0, total, 1.0), by_index
+    )
+    spare = jnp.maximum(m - count, 0).astype(seg.dtype)
+    at = j + jnp.round(spare * share).astype(jnp.int32)
+    at = jnp.where(j < count, at, m + j)  # padding: never a segment start
+    k = jnp.arange(m, dtype=jnp.int32)
+    i = jnp.clip(jnp.searchsorted(at, k, side="right") - 1, 0, p - 2)
+    i = jnp.minimum(i, jnp.maximum(count - 2, 0))
+    span = jnp.maximum(at[i + 1] - at[i], 1).astype(seg.dtype)
+    t = jnp.clip((k - at[i]).astype(seg.dtype) / span, 0.0, 1.0)
+    out = pts[i] + t[:, None] * (pts[i + 1] - pts[i])
+    out = out.at[0].set(first).at[-1].set(last)
+    return jnp.where(count > m, resample_path(pts, count, m), out)
+
+
+def certified_bspline(
+    waypoints: jax.Array, segments_free, rounds: int
+) -> jax.Array:
+    """Corner cutting by OMPL's B-spline rule, each move certified.
+
+    OMPL's `smoothBSpline` moves a vertex q_i to t_i = q_{i-1} / 4 + q_i / 2
+    + q_{i+1} / 4 when both new segments q_{i-1}-t_i and t_i-q_{i+1} are
+    valid. Here every round moves the odd interior waypoints, then the even
+    ones (each half's neighbours stay put while it moves, so its checks
+    are independent), all by one `segments_free` call per half. Where
+    nothing blocks, the rounds smooth the waypoints with the [1/4, 1/2,
+    1/4] mask again and again (uniform B-spline smoothing of the sampled
+    path, of higher degree with every round): the corners are cut more
+    each round, and without end the path would straighten between its
+    fixed endpoints. Next to an obstacle a move that fails its check is
+    not made, so a free input stays free. t_i lies in the triangle of
+    q_{i-1}, q_i and q_{i+1}, so no move lengthens the path.
+
+    Args:
+      waypoints: [M, 2] world metres, a free path (e.g. the certified
+        shortcut path through `resample_keeping_vertices`).
+      segments_free: fn(a [S, 2], b [S, 2]) -> [S] bool, True where the
+        segment a-b is certified free (`collision.certify_segments`).
+      rounds: static number of rounds (>= 0).
+
+    Returns:
+      [M, 2]; the endpoints exact.
+    """
+    m = waypoints.shape[0]
+    halves = [np.arange(1, m - 1, 2), np.arange(2, m - 1, 2)]
+    halves = [sel for sel in halves if sel.size]
+    if rounds == 0 or not halves:
+        return waypoints
+
+    def move(q, sel):
+        prev, cur, nxt = q[sel - 1], q[sel], q[sel + 1]
+        t = 0.25 * prev + 0.5 * cur + 0.25 * nxt
+        free = segments_free(
+            jnp.concatenate([prev, t]), jnp.concatenate([t, nxt])
+        )
+        ok = free[: sel.size] & free[sel.size :]
+        return q.at[sel].set(jnp.where(ok[:, None], t, cur))
+
+    def one_round(_, q):
+        for sel in halves:
+            q = move(q, sel)
+        return q
+
+    return jax.lax.fori_loop(0, rounds, one_round, waypoints)
 
 
 def bspline_path(points: jax.Array, count, num_waypoints: int) -> jax.Array:

@@ -1292,14 +1292,20 @@ def parse_options(items: Sequence[str]) -> dict[str, Any]:
     value read as YAML (`smoothing_steps=50` gives the int 50).
 
     Raises:
-      ValueError: for an item without a name and an "=".
+      ValueError: for an item without a name and an "=", or whose value
+        is not YAML.
     """
     options = {}
     for item in items:
         name, sep, text = item.partition("=")
         if not sep or not name.strip():
             raise ValueError(f"--option {item!r} must be NAME=VALUE")
-        options[name.strip()] = yaml.safe_load(text)
+        try:
+            options[name.strip()] = yaml.safe_load(text)
+        except yaml.YAMLError as err:
+            raise ValueError(
+                f"--option {item!r}: the value is not YAML ({_one_line(err)})"
+            ) from None
     return options
 
 

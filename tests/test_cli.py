@@ -116,6 +116,7 @@ def test_render_writes_png(small_map, tmp_path):
         (["--option", "bogus=1"], "PlannerConfig has no field 'bogus'"),
         (["--option", "n_nodes=5"], "--option n_nodes: use --nodes"),
         (["--option", "k_rule"], "must be NAME=VALUE"),
+        (["--option", "k_rule=[paper"], "k_rule=\\[paper'.*not YAML"),
         (["--option", "k_rule=5"], "k_rule=5 must be one of"),
         (["--smoothing-rate", "0"], "--smoothing-rate=0 must be > 0"),
         (["--smoothing-steps", "0"], "smoothing_steps=0 is too small"),

@@ -428,8 +428,15 @@ def test_smoothing_in_the_pipeline_is_certified(room, smoother):
             assert len(pts) == 32
         else:
             np.testing.assert_allclose(res.length[i], res.shortcut_length[i])
+    # Both smoothers certify what they return; each smooths most paths.
+    assert smoothed[ok].mean() >= 0.5
+    if smoother == "bspline":
+        # Its moves cut corners of the shortcut path: never longer.
+        assert np.all(
+            np.asarray(res.length)[smoothed]
+            < np.asarray(res.shortcut_length)[smoothed]
+        )
     if smoother == "gradient":
-        assert smoothed[ok].mean() >= 0.5
         assert np.all(
             np.asarray(res.cost_after)[ok] <= np.asarray(res.cost_before)[ok]
         )

@@ -14,6 +14,7 @@ from oracle import ObstacleOracle
 from scipy.interpolate import BSpline
 from scipy.special import logsumexp
 
+from jaxprm.collision import certify_segments
 from jaxprm.maps import GridMap, pixel_to_world, sdf_at
 from jaxprm.metrics import max_curvature, path_length
 from jaxprm.smoothing import (
@@ -25,7 +26,9 @@ from jaxprm.smoothing import (
     _corner_table,
     _field_from_table,
     bspline_path,
+    certified_bspline,
     inverse_clearance,
+    resample_keeping_vertices,
     resample_path,
     smooth_path,
     trajectory_cost,
@@ -588,6 +591,102 @@ def test_bspline_vmap_matches_loop():
     for i, c in enumerate(counts):
         one = bspline_jit(paths[i], c, M_SPLINE)
         np.testing.assert_allclose(batched[i], one, atol=1e-6)
+
+
+_keep_jit = jax.jit(resample_keeping_vertices, static_argnums=2)
+
+
+def keep_jit(points, count, m):
+    return _keep_jit(jnp.asarray(points, jnp.float32), jnp.int32(count), m)
+
+
+def point_to_polyline(p, poly):
+    """numpy: the distance from each point of p [K, 2] to a polyline."""
+    a, b = poly[:-1][None], poly[1:][None]
+    ab = b - a
+    t = np.sum((p[:, None] - a) * ab, -1) / np.maximum(
+        np.sum(ab * ab, -1), 1e-12
+    )
+    near = a + np.clip(t, 0, 1)[..., None] * ab
+    return np.min(np.linalg.norm(p[:, None] - near, axis=-1), axis=1)
+
+
+@pytest.mark.parametrize("count", [2, 3, 5, PAD])
+def test_resample_keeping_vertices(count):
+    rng = np.random.default_rng(count)
+    pts = rng.uniform(0, 20, size=(PAD, 2)).astype(np.float32)
+    got = np.asarray(keep_jit(pts, count, M_SPLINE))
+    assert got.shape == (M_SPLINE, 2)
+    # Every vertex is one of the points, exactly and in order.
+    at = [int(np.flatnonzero(np.all(got == v, axis=1))[0]) for v in pts[:count]]
+    assert at[0] == 0 and at[-1] == M_SPLINE - 1 and np.all(np.diff(at) > 0)
+    # The points lie on the polyline, in order: same length.
+    assert point_to_polyline(got, pts[:count]).max() < 1e-4
+    np.testing.assert_allclose(
+        path_length(got, M_SPLINE), path_length(pts, count), rtol=1e-5
+    )
+    # More vertices than points: resample_path's points.
+    many = np.asarray(keep_jit(pts, count, 2))
+    np.testing.assert_array_equal(many, [pts[0], pts[count - 1]])
+    one = np.asarray(keep_jit(pts, 1, 4))
+    np.testing.assert_array_equal(one, np.broadcast_to(pts[0], (4, 2)))
+
+
+def bspline_reference(q, free, rounds):
+    """numpy: OMPL's B-spline rule, odd then even interior points, a move
+    made where free(a, b) holds for both new segments."""
+    q = np.array(q, np.float64)
+    m = len(q)
+    for _ in range(rounds):
+        for start in (1, 2):
+            for i in range(start, m - 1, 2):
+                t = 0.25 * q[i - 1] + 0.5 * q[i] + 0.25 * q[i + 1]
+                if free(q[i - 1], t) and free(t, q[i + 1]):
+                    q[i] = t
+    return q
+
+
+def _all_free(a, b):
+    return jnp.ones(a.shape[0], bool)
+
+
+def test_certified_bspline_matches_reference_and_shortens():
+    q = keep_jit(detour_path(), 5, M)
+    run = jax.jit(certified_bspline, static_argnums=(1, 2))
+    got = np.asarray(run(q, _all_free, 6))
+    want = bspline_reference(q, lambda a, b: True, 6)
+    np.testing.assert_allclose(got, want, atol=1e-5)
+    np.testing.assert_array_equal(got[[0, -1]], np.asarray(q)[[0, -1]])
+    assert path_length(got, M) < path_length(np.asarray(q), M) - 1.0
+    # A checker that passes nothing moves nothing.
+    blocked = run(q, lambda a, b: jnp.zeros(a.shape[0], bool), 6)
+    np.testing.assert_array_equal(blocked, q)
+
+
+def test_certified_bspline_keeps_clear_of_the_block():
+    """With the segment certificate the smoothed detour cuts its corners
+    but never crosses the block (oracle), and no move lengthens it."""
+    grid_map, occ = detour_map()
+    radius = 0.5
+
+    def free(a, b):
+        return certify_segments(
+            grid_map, a, b, radius, buffer_size=a.shape[0]
+        ).free
+
+    q = keep_jit(detour_path(), 5, M)
+    assert np.asarray(free(q[:-1], q[1:])).all()
+    run = jax.jit(
+        functools.partial(certified_bspline, rounds=40), static_argnums=1
+    )
+    got = np.asarray(run(q, free))
+    assert ObstacleOracle(occ, 1.0).path_distance(got) > radius
+    assert path_length(got, M) < path_length(np.asarray(q), M) - 1.0
+    # Like the reference with the same checker (up to float rounding in
+    # the checks' inputs, the same moves).
+    check = jax.jit(lambda a, b: free(a[None], b[None])[0])
+    want = bspline_reference(q, lambda a, b: bool(check(a, b)), 40)
+    np.testing.assert_allclose(got, want, atol=1e-4)
 
 
 def test_cost_vmap_matches_loop():
