@@ -464,6 +464,20 @@ def _clean(points: jax.Array, count):
     return jnp.where(valid[:, None], points, last[None, :]), count
 
 
+def _arc_lengths(points, count, num_waypoints: int):
+    """A checked path with its padding cleaned, and its arc lengths.
+
+    Returns:
+      (points [P, 2], count, segment lengths [P - 1] (0 for the padding),
+      cumulative arc length at each vertex [P]).
+    """
+    _check_path(points, count, num_waypoints)
+    pts, count = _clean(points, count)
+    seg = safe_norm(pts[1:] - pts[:-1])
+    cum = jnp.concatenate([jnp.zeros((1,), seg.dtype), jnp.cumsum(seg)])
+    return pts, count, seg, cum
+
+
 def resample_path(points: jax.Array, count, num_waypoints: int) -> jax.Array:
     """Points evenly spaced by arc length along a padded polyline.
 
@@ -487,14 +501,11 @@ def resample_path(points: jax.Array, count, num_waypoints: int) -> jax.Array:
       >>> resample_path(pts, 3, 5)[:, 0].tolist()
       [0.0, 1.0, 2.0, 2.0, 2.0]
     """
-    _check_path(points, count, num_waypoints)
-    pts, count = _clean(points, count)
+    pts, count, seg, cum = _arc_lengths(points, count, num_waypoints)
     p = pts.shape[0]
     first, last = pts[0], pts[count - 1]
     if p == 1:
         return jnp.broadcast_to(first, (num_waypoints, 2))
-    seg = safe_norm(pts[1:] - pts[:-1])  # padding segments have length 0
-    cum = jnp.concatenate([jnp.zeros((1,), seg.dtype), jnp.cumsum(seg)])
     total = cum[-1]
     target = total * jnp.linspace(0.0, 1.0, num_waypoints, dtype=seg.dtype)
     i = jnp.searchsorted(cum, target, side="right") - 1
@@ -532,14 +543,11 @@ def resample_keeping_vertices(
       >>> resample_keeping_vertices(pts, 3, 5).tolist()
       [[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [3.0, 1.0]]
     """
-    _check_path(points, count, num_waypoints)
-    pts, count = _clean(points, count)
+    pts, count, seg, cum = _arc_lengths(points, count, num_waypoints)
     p, m = pts.shape[0], num_waypoints
     first, last = pts[0], pts[count - 1]
     if p == 1:
         return jnp.broadcast_to(first, (m, 2))
-    seg = safe_norm(pts[1:] - pts[:-1])  # padding segments have length 0
-    cum = jnp.concatenate([jnp.zeros((1,), seg.dtype), jnp.cumsum(seg)])
     total = cum[-1]
     j = jnp.arange(p, dtype=jnp.int32)
     by_index = j.astype(seg.dtype) / jnp.maximum(count - 1, 1)
