@@ -1433,8 +1433,10 @@ def main(argv=None) -> None:
     # The batch sizes of each method, then the largest A*-PRM batch sharded
     # over the two cores as two host devices (plan_batch's default mesh).
     # Then the default pipeline (gradient smoothing, 200 Adam steps of 0.1
-    # m) at batch 64, the same with 100 steps, and 50 steps of 0.2 m: the
-    # time and path quality to hold against OMPL's simplified paths. Last,
+    # m) at batch 64, the same with 100 steps, 50 steps of 0.2 m, and the
+    # certified B-spline smoothing (OMPL's smoothBSpline rule, as in its
+    # simplifySolution): the time and path quality to hold against OMPL's
+    # simplified paths. Last,
     # A*-PRM at batch 1 and 64 compiled with FAST_COMPILE: its compile time
     # and run time. Each run: (method, batch, devices, smoothing, steps,
     # Adam step size in metres, FAST_COMPILE); None: the default.
@@ -1450,6 +1452,7 @@ def main(argv=None) -> None:
         runs.append(("astar-prm", 64, 1, "gradient", None, None, False))
         runs.append(("astar-prm", 64, 1, "gradient", 100, None, False))
         runs.append(("astar-prm", 64, 1, "gradient", 50, 0.2, False))
+        runs.append(("astar-prm", 64, 1, "bspline", None, None, False))
         for b in (1, 64):
             runs.append(("astar-prm", b, 1, SMOOTHING, None, None, True))
     for method, batch, devices, smoothing, steps, rate, fast in runs:

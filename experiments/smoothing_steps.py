@@ -1,18 +1,20 @@
-"""How many Adam steps the gradient smoother needs, and of what size.
+"""How much smoothing a path needs: gradient steps, B-spline rounds.
 
 Plans the reference problem (warehouse, N = 1000, k = 10, r = 0.5 m) for
-64 seeds at batch 64 with gradient smoothing of every (steps, step size)
-of a grid, and with `smoothing="none"`, and writes
+64 seeds at batch 64 with `smoothing="none"`, with the certified B-spline
+smoother at several numbers of rounds, and with gradient smoothing of
+every (steps, step size) of a grid, and writes
 experiments/results/smoothing_steps.md: the final length over the
 optimum (954.24 m, experiments/geodesic.py; trimmed mean of the first 12
 seeds as the paper's protocol, and the mean of all 64), how many paths
 were smoothed (not fallen back to the shortcut path) and meet both paper
-constraints, and the time per plan (median of the calls, the
-configurations' calls interleaved so that all see the same load; compile
-apart).
+constraints, the smallest clearance, and the time per plan (median of
+the calls, the configurations' calls interleaved so that all see the
+same load; compile apart).
 
-    python experiments/smoothing_steps.py [--steps 25 50 100 200]
-        [--rates 0.1 0.2 0.3] [--calls 5] [--out experiments/results]
+    python experiments/smoothing_steps.py [--rounds 4 8 16 32 64]
+        [--steps 25 50 100 200] [--rates 0.1 0.2 0.3] [--calls 5]
+        [--out experiments/results]
 """
 
 from __future__ import annotations
@@ -36,9 +38,15 @@ ROOT = Path(__file__).resolve().parent.parent
 BATCH = 64
 
 
-def configs(steps, rates) -> dict:
-    """{label: PlannerConfig}: the shortcut paths, then the grid."""
+def configs(steps, rates, rounds) -> dict:
+    """{label: PlannerConfig}: the shortcut paths, the certified B-spline
+    at each number of rounds, then the gradient smoother's grid."""
     out = {"none (shortcut path)": PlannerConfig(smoothing="none")}
+    for n in rounds:
+        label = f"bspline, {n} rounds"
+        if n == PlannerConfig().bspline_rounds:
+            label += " (default)"
+        out[label] = PlannerConfig(smoothing="bspline", bspline_rounds=n)
     for n in steps:
         for rate in rates:
             label = f"{n} steps of {rate:g} m"
@@ -64,6 +72,7 @@ def quality(result) -> dict:
         ratio64=f"{np.nanmean(ratio):.4f}",
         smoothed=f"{int(np.asarray(result.smoothed).sum())}/{ok.size}",
         constraints=f"{int((both & ok).sum())}/{ok.size}",
+        clearance=f"{np.min(np.asarray(result.min_clearance)[ok]):.2f}",
     )
 
 
@@ -74,6 +83,9 @@ def main() -> None:
     )
     parser.add_argument(
         "--rates", type=float, nargs="+", default=[0.1, 0.2, 0.3]
+    )
+    parser.add_argument(
+        "--rounds", type=int, nargs="+", default=[4, 8, 16, 32, 64]
     )
     parser.add_argument("--calls", type=int, default=5)
     parser.add_argument(
@@ -90,7 +102,7 @@ def main() -> None:
         return jax.block_until_ready(out)
 
     # One dict: a fresh optax.adam is a new static configuration.
-    grid = configs(args.steps, args.rates)
+    grid = configs(args.steps, args.rates, args.rounds)
     rows, results, times = {}, {}, {}
     began = time.strftime("%Y-%m-%d %H:%M")
     for label, config in grid.items():
@@ -109,7 +121,7 @@ def main() -> None:
             times[label].append((time.perf_counter() - t0) / BATCH * 1e3)
     ended = time.strftime("%H:%M")
     lines = [
-        "# Gradient smoothing: steps and step size",
+        "# Smoothing: B-spline rounds, gradient steps and step size",
         "",
         f"`python experiments/smoothing_steps.py` ({cpu_model()}, "
         f"{os.cpu_count()} cores shared with other jobs, {began}-{ended}, "
@@ -119,19 +131,22 @@ def main() -> None:
         f"the {GEODESIC} m optimum: trimmed mean ± std of the first 12 "
         "seeds, mean of all 64. Smoothed: paths that passed the certificate "
         "(the others are the shortcut path). Both constraints: clearance "
-        ">= 0.5 m and curvature < 0.3 1/m. ms per plan: median of "
+        ">= 0.5 m and curvature < 0.3 1/m. Least clearance: the smallest "
+        "certified clearance bound over the paths, metres. ms per plan: "
+        "median of "
         f"{args.calls} calls, all configurations' calls interleaved.",
         "",
         "| smoothing | success | final / optimum (12) | final / optimum (64) "
-        "| smoothed | both constraints | ms per plan |",
-        "|---|---|---|---|---|---|---|",
+        "| smoothed | both constraints | least clearance (m) | ms per plan |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for label in grid:
         q = quality(results[label])
         ms = statistics.median(times[label])
         lines.append(
             f"| {label} | {q['success']} | {q['ratio12']} | {q['ratio64']} "
-            f"| {q['smoothed']} | {q['constraints']} | {ms:.2f} |"
+            f"| {q['smoothed']} | {q['constraints']} | {q['clearance']} "
+            f"| {ms:.2f} |"
         )
     text = "\n".join(lines) + "\n"
     args.out.mkdir(parents=True, exist_ok=True)
