@@ -1434,9 +1434,8 @@ def main(argv=None) -> None:
     # over the two cores as two host devices (plan_batch's default mesh).
     # Then the default pipeline (gradient smoothing, 200 Adam steps of 0.1
     # m) at batch 64, the same with 100 steps, 50 steps of 0.2 m, and the
-    # certified B-spline smoothing (OMPL's smoothBSpline rule, as in its
-    # simplifySolution): the time and path quality to hold against OMPL's
-    # simplified paths. Last,
+    # certified B-spline smoothing (the rule of OMPL's smoothBSpline): the
+    # time and path quality to hold against OMPL's simplified paths. Last,
     # A*-PRM at batch 1 and 64 compiled with FAST_COMPILE: its compile time
     # and run time. Each run: (method, batch, devices, smoothing, steps,
     # Adam step size in metres, FAST_COMPILE); None: the default.
