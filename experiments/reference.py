@@ -57,6 +57,10 @@ VARIANTS = [
     ("prm", {"method": "prm"}),
     ("lazy-prm", {"method": "lazy-prm"}),
     ("astar-prm, no smoothing (shortcut only)", {"smoothing": "none"}),
+    (
+        "astar-prm, certified B-spline smoothing (16 rounds)",
+        {"smoothing": "bspline"},
+    ),
     ("astar-prm, 1000 smoothing steps", {"smoothing_steps": 1000}),
     ("astar-prm, adam steps of 0.3 m", {"optimizer": optax.adam(0.3)}),
     (
