@@ -42,6 +42,8 @@ def test_plan_writes_json_and_png(small_map, tmp_path, capsys):
             "0.3",
             "--method",
             "prm",
+            "--smoothing",
+            "none",
             "--fast-compile",
             "--out",
             str(out),
@@ -51,6 +53,11 @@ def test_plan_writes_json_and_png(small_map, tmp_path, capsys):
     record = json.loads((out / "plan.json").read_text())
     assert record["inputs"]["nodes"] == 256
     assert record["inputs"]["fast_compile"] is True
+    # --smoothing none: the shortcut path, unsmoothed.
+    assert record["inputs"]["smoothing"] == "none"
+    metrics = record["metrics"]
+    assert metrics["smoothed"] is False
+    assert metrics["length"] == metrics["shortcut_length"]
     assert plan_function(FAST_COMPILE)._cache_size() == compiled + 1
     assert record["metrics"]["success"] is True
     pts = np.asarray(record["waypoints"])
@@ -62,19 +69,9 @@ def test_plan_writes_json_and_png(small_map, tmp_path, capsys):
     assert "success=True" in capsys.readouterr().out
 
 
-def test_plan_smoothing_flags_and_options(small_map, tmp_path):
-    """--smoothing none returns the shortcut path unsmoothed; the smoother's
-    flags and --option items reach the PlannerConfig and the JSON."""
-    base = ["plan", str(small_map), "--start", "2", "2", "--goal", "17",
-            "12", "--nodes", "128", "--k", "8", "--radius", "0.3"]  # fmt: skip
-    out = tmp_path / "none"
-    assert main([*base, "--smoothing", "none", "--out", str(out)]) == 0
-    record = json.loads((out / "plan.json").read_text())
-    metrics = record["metrics"]
-    assert record["inputs"]["smoothing"] == "none"
-    assert metrics["success"] is True and metrics["smoothed"] is False
-    assert metrics["length"] == metrics["shortcut_length"]
-
+def test_plan_smoothing_flags_and_options(small_map):
+    """The smoother's flags and --option items reach the PlannerConfig."""
+    base = ["plan", str(small_map), "--nodes", "128", "--k", "8"]
     args = ["--smoothing-steps", "7", "--smoothing-rate", "0.05"]
     args += ["--option", "k_rule=paper", "--option", "num_waypoints=16"]
     parsed = build_parser().parse_args([*base, *args])
