@@ -253,7 +253,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--smoothing",
         choices=("gradient", "bspline", "none"),
-        help="path smoother (default gradient: Eq. 2 by Adam)",
+        help="path smoother (default gradient: Eq. 2 by Adam; bspline: "
+        "certified corner cutting, --option bspline_rounds=N)",
     )
     p.add_argument(
         "--smoothing-steps",
