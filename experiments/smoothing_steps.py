@@ -103,16 +103,14 @@ def main() -> None:
 
     # One dict: a fresh optax.adam is a new static configuration.
     grid = configs(args.steps, args.rates, args.rounds)
-    rows, results, times = {}, {}, {}
+    results = {}
+    times = {label: [] for label in grid}
     began = time.strftime("%Y-%m-%d %H:%M")
     for label, config in grid.items():
         t0 = time.perf_counter()
         results[label] = run(config)
-        rows[label] = dict(first_call_s=time.perf_counter() - t0)
-        times[label] = []
         print(
-            f"{label}: first call {rows[label]['first_call_s']:.1f} s",
-            flush=True,
+            f"{label}: first call {time.perf_counter() - t0:.1f} s", flush=True
         )
     for _ in range(args.calls):
         for label, config in grid.items():
