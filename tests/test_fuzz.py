@@ -17,6 +17,8 @@ problems) or "nightly" (40 corpora of 2048); JAXPRM_FUZZ_EXAMPLES overrides
 the number of corpora. The corpora are the same in every run unless
 JAXPRM_FUZZ_SEED (an int) is set: then hypothesis draws them from that
 seed, so each seed gives new corpora and the same seed the same ones.
+JAXPRM_FUZZ_SMOOTHING picks the corpora's smoother: "gradient" (default),
+"bspline" or "none".
 """
 
 from __future__ import annotations
@@ -57,6 +59,7 @@ PROFILE = PROFILES[os.environ.get("JAXPRM_FUZZ", "ci")]
 EXAMPLES = int(os.environ.get("JAXPRM_FUZZ_EXAMPLES", PROFILE["examples"]))
 SEED = os.environ.get("JAXPRM_FUZZ_SEED")
 SEED = None if SEED is None else int(SEED)
+SMOOTHING = os.environ.get("JAXPRM_FUZZ_SMOOTHING", "gradient")
 BATCH = PROFILE["batch"]
 N_MAPS = 64
 SIDE = 32  # every map is padded to SIDE x SIDE cells
@@ -67,7 +70,7 @@ CONFIG = PlannerConfig(
     n_nodes=128,
     k_max=8,
     path_capacity=64,
-    smoothing="gradient",
+    smoothing=SMOOTHING,
     num_waypoints=32,
     smoothing_steps=30,
     keep_roadmap=True,
@@ -490,7 +493,8 @@ def test_fuzz_planner_against_oracles(data):
     # Corpora must exercise both outcomes and the smoother.
     assert counts["success"] >= BATCH // 8, counts
     assert counts["failed"] >= BATCH // 20, counts
-    assert counts["smoothed"] >= counts["success"] // 4, counts
+    if SMOOTHING != "none":
+        assert counts["smoothed"] >= counts["success"] // 4, counts
     # Plausible "no path": empty maps with clear endpoints are always solved
     # (the certified direct start-goal edge joins a split roadmap).
     assert counts["easy"] >= 8, counts
