@@ -12,6 +12,12 @@ distance above the radius; nothing from jaxprm's certificate):
   limit), the visibility graph of these nodes: no search over these
   nodes, whatever its edges, finds a shorter polyline through them.
 
+It then bounds what a smoother that keeps to the route of the final path
+can make of it: the optimum of `experiments/geodesic.py` (not restricted to the
+nodes) on the map with every cell farther than TUBES metres from the
+final path made an obstacle, i.e. the shortest path of the robot that
+stays within that distance of the final path (to about a cell).
+
 Lengths are over the optimum of `experiments/geodesic.py`. Writes
 experiments/results/route_bound.md (about 7 min on a 2-core CPU, most of
 it the exact test of the visibility graph's 350,000 pairs per seed).
@@ -26,14 +32,16 @@ import time
 from pathlib import Path
 
 import numpy as np
-from geodesic import _segments_clear, boundary_runs
+from geodesic import _segments_clear, boundary_runs, geodesic_info
 from reference import (
+    densify,
     load_reference,
     plan_seeds,
     reference_keys,
     reference_optimum,
     seeds_parser,
 )
+from scipy.ndimage import distance_transform_edt
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
@@ -42,6 +50,8 @@ from jaxprm import PlannerConfig
 from jaxprm.report import trimmed_stats
 
 RADIUS = 0.5
+# Widths (m) of the regions around the final path of the in-route bound.
+TUBES = (3.0, 6.0, 15.0)
 
 
 def to_cells(points, grid_map):
@@ -70,6 +80,25 @@ def shortest(points, pairs, grid_map, runs):
     n = len(points)
     graph = csr_matrix((length[ok], (pairs[ok, 0], pairs[ok, 1])), shape=(n, n))
     return float(dijkstra(graph, directed=False, indices=0)[1])
+
+
+def within_route(grid_map, path, start, goal, width) -> float:
+    """Length (m) of the robot's shortest path that keeps within about
+    `width` metres of `path` ([P, 2] world metres): the optimum of
+    experiments/geodesic.py with every cell whose centre lies farther
+    than `width` from the cells `path` crosses made an obstacle."""
+    occupancy = np.asarray(grid_map.occupancy)
+    h, w = occupancy.shape
+    res = float(grid_map.resolution)
+    org = np.asarray(grid_map.origin, np.float64)[:2]
+    points = densify(path, 0.2 * res)
+    col = np.clip(((points[:, 0] - org[0]) / res).astype(int), 0, w - 1)
+    row = np.clip((h - (points[:, 1] - org[1]) / res).astype(int), 0, h - 1)
+    crossed = np.zeros((h, w), bool)
+    crossed[row, col] = True
+    far = distance_transform_edt(~crossed) * res > width
+    info = geodesic_info(occupancy | far, res, tuple(org), start, goal, RADIUS)
+    return info["length"]
 
 
 def knn_pairs(points, k):
@@ -120,13 +149,23 @@ def main():
                 / optimum,
             )
         )
+        for width in TUBES:
+            rows[-1][f"tube {width:g}"] = (
+                within_route(grid_map, plans.waypoints(i), start, goal, width)
+                / optimum
+            )
     seconds = time.perf_counter() - t0
-    cols = ("raw", "knn", "visibility", "final")
+    tubes = [f"tube {width:g}" for width in TUBES]
+    cols = ("raw", "knn", "visibility", "final", *tubes)
     names = {
         "raw": "jaxprm roadmap path",
         "knn": "k = 10 nearest-neighbour graph, exact edges",
         "visibility": "visibility graph of the nodes, exact edges",
         "final": "jaxprm final (smoothed) path",
+    } | {
+        t: f"optimum within {w:g} m of the final path (any path, not "
+        "only through nodes)"
+        for t, w in zip(tubes, TUBES, strict=True)
     }
     limit = (
         f"up to {args.max_edge:g} m" if args.max_edge > 0 else "of any length"
@@ -142,8 +181,14 @@ def main():
         + (f" --max-edge {args.max_edge:g}`" if args.max_edge > 0 else "`")
         + f"; {platform.machine()}, {seconds:.0f} s for the graphs.",
         "",
-        "| graph over the roadmap's valid nodes | length / optimum, "
-        "trimmed mean ± std | min | max |",
+        'The rows "optimum within D m of the final path": the optimum '
+        "of experiments/geodesic.py on the map with every cell farther "
+        "than D from the final path made an obstacle, so the best that a "
+        "smoother which keeps to the final path's route can reach. Where "
+        "the 3 and 6 m rows agree, the route, not the width, bounds them; "
+        "at 15 m the path may move to a neighbouring aisle.",
+        "",
+        "| route | length / optimum, trimmed mean ± std | min | max |",
         "|---|---|---|---|",
     ]
     for c in cols:
@@ -156,13 +201,16 @@ def main():
     lines += [
         "",
         "| seed | valid nodes | roadmap path | k-NN graph | visibility "
-        "graph | final |",
-        "|---|---|---|---|---|---|",
+        "graph | final | "
+        + " | ".join(f"within {w:g} m" for w in TUBES)
+        + " |",
+        "|---|---|---|---|---|---|" + "---|" * len(TUBES),
     ]
     for r in rows:
         lines.append(
-            f"| {r['seed']} | {r['nodes']} | {r['raw']:.3f} | {r['knn']:.3f}"
-            f" | {r['visibility']:.3f} | {r['final']:.3f} |"
+            f"| {r['seed']} | {r['nodes']} | "
+            + " | ".join(f"{r[c]:.3f}" for c in cols)
+            + " |"
         )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
