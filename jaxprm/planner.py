@@ -162,7 +162,8 @@ class PlannerConfig:
       smoothing: path post-processing stage 2 (paper II.C(3).2):
         "gradient" (default: Eq. 2 minimised with optax), "bspline"
         (OMPL's B-spline corner cutting with every move certified:
-        `smoothing.certified_bspline`) or "none".
+        `smoothing.certified_bspline`; it shortens the path, and its Eq.
+        2 cost may rise) or "none".
       num_waypoints: M, waypoints of a smoothed path.
       smoothing_steps: optimiser steps of the gradient smoother.
       bspline_rounds: rounds of the "bspline" smoother (each moves every
