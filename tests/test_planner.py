@@ -437,15 +437,16 @@ def test_smoothing_in_the_pipeline_is_certified(room, smoother):
             < np.asarray(res.shortcut_length)[smoothed]
         )
     if smoother == "gradient":
+        # (The B-spline minimises no Eq. 2 cost: its cost may rise.)
         assert np.all(
             np.asarray(res.cost_after)[ok] <= np.asarray(res.cost_before)[ok]
         )
-        # cost_after is Eq. 2's cost of the returned path.
-        for i in np.nonzero(smoothed)[0]:
-            direct = jaxprm.trajectory_cost(
-                res.waypoints(i), grid_map, radius=RADIUS
-            )
-            np.testing.assert_allclose(res.cost_after[i], direct, rtol=1e-5)
+    # cost_after is Eq. 2's cost of the returned path.
+    for i in np.nonzero(smoothed)[0]:
+        direct = jaxprm.trajectory_cost(
+            res.waypoints(i), grid_map, radius=RADIUS
+        )
+        np.testing.assert_allclose(res.cost_after[i], direct, rtol=1e-5)
 
 
 def test_lazy_prm_drops_colliding_edges(room):
