@@ -2,16 +2,19 @@
 
 Usage (from the repository root, in the project's virtualenv)::
 
-    python experiments/bench.py [--quick] [--out experiments/results]
+    python experiments/bench.py [--quick] [--out DIR]
         [--map maps/warehouse.yaml] [--jax-cache] [--no-ompl]
+
+(DIR: experiments/results, or experiments/results/quick with --quick.)
 
 One run measures, side by side on one machine, the paper's reference
 problem (warehouse map, N = 1000 nodes, k = 10, robot radius 0.5 m):
 
-* jaxprm A*-PRM and PRM (`plan_batch`) at batch sizes 1, 16, 64, 256, 1024
-  (--quick: 1, 16, 64): the first call (compile + run) timed apart, then the
-  median of >= 3 further calls (fresh keys each, `block_until_ready`),
-  amortised per plan;
+* jaxprm A*-PRM and PRM (`plan_batch`) at batch sizes 1, 16, 64, 256, 1024:
+  the first call (compile + run) timed apart, then the median of >= 3
+  further calls (fresh keys each, `block_until_ready`), amortised per plan;
+  then A*-PRM on two host devices, with each smoother of the pipeline and
+  with FAST_COMPILE;
 * the sequential numpy/scipy PRM of `numpy_prm.py` (median per plan over 12
   seeds; the once-per-map distance transform reported apart);
 * OMPL's PRM through its Python package when `import ompl` works (k = 10,
@@ -21,15 +24,21 @@ problem (warehouse map, N = 1000 nodes, k = 10, robot radius 0.5 m):
   default motion resolution (1% of the space's extent, which is not safe)
   for comparison with figures quoted elsewhere;
 * path quality beside speed: success, length relative to the reference
-  optimum of `geodesic.py` (cached in <out>/geodesic_<map>.json), smoothness
-  (deg/m) and explored nodes, over 12 seeds (paper protocol: mean without
+  optimum of `geodesic.py` (cached in
+  experiments/results/geodesic_<map>.json), smoothness (deg/m) and
+  explored nodes, over 12 seeds (paper protocol: mean without
   the largest and smallest value, and the standard deviation);
-* scaling: one roadmap (batch 1) at N = 1e3, 3e3, 1e4, 1e5 (--quick: 1e3,
-  1e4), time and peak memory, with the numpy PRM beside it;
+* scaling: one roadmap (batch 1) at N = 1e3, 3e3, 1e4, 1e5, time and peak
+  memory, with the numpy PRM beside it;
 * where the time of an A*-PRM plan goes, stage by stage (jitted apart).
 
+--quick is a one-minute check of the main figures: A*-PRM at batch 1 and
+64 and the default pipeline (gradient smoothing) at batch 64 against the
+numpy PRM and OMPL (3 seeds), scaling at N = 1e3 only; no PRM, host
+devices, other smoothers, FAST_COMPILE or stage profile.
+
 Every configuration runs in its own subprocess, whose peak resident memory
-(`ru_maxrss`) is reported. Results go to <out>/bench.csv, bench.json,
+(`ru_maxrss`) is reported. Results go to DIR/bench.csv, bench.json,
 bench.md and bench_scaling.png. With --jax-cache, XLA's persistent
 compilation cache lives in .jax_cache/ (then first-call times measure
 cache loads, not compiles, and the table says so).
@@ -1276,7 +1285,12 @@ def plot(report: dict, path: Path) -> None:
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")
-    parser.add_argument("--out", default=str(HERE / "results"))
+    parser.add_argument(
+        "--out",
+        help="output folder (default experiments/results; with --quick or "
+        "--smoke experiments/results/quick or smoke, so that the full "
+        "run's files stay)",
+    )
     parser.add_argument("--map", default="maps/warehouse.yaml")
     parser.add_argument("--jax-cache", action="store_true")
     parser.add_argument("--no-ompl", action="store_true")
@@ -1295,8 +1309,12 @@ def main(argv=None) -> None:
         return
 
     t_start = time.perf_counter()
-    out_dir = Path(args.out)
     quick = args.quick
+    mode = "smoke" if args.smoke else "quick" if quick else "full"
+    if args.out:
+        out_dir = Path(args.out)
+    else:
+        out_dir = HERE / "results" / ("" if mode == "full" else mode)
 
     def log(msg):
         print(msg, flush=True)
@@ -1320,7 +1338,7 @@ def main(argv=None) -> None:
         start,
         goal,
         RADIUS,
-        out_dir / f"geodesic_{stem}.json",
+        HERE / "results" / f"geodesic_{stem}.json",
         extra_key=stem,
     )
     optimum = geo["length"]
@@ -1335,8 +1353,9 @@ def main(argv=None) -> None:
     common = dict(map=map_path, jax_cache=args.jax_cache)
     base_common = dict(common, problem=str(problem_npz))
     n_base, seeds_all = N_NODES, SEEDS
-    batches = [1, 16, 64] if quick else [1, 16, 64, 256, 1024]
-    scale_n = [1000, 10_000] if quick else [1000, 3000, 10_000, 100_000]
+    batches = [1, 64] if quick else [1, 16, 64, 256, 1024]
+    methods = ("astar-prm",) if quick else ("astar-prm", "prm")
+    scale_n = [1000] if quick else [1000, 3000, 10_000, 100_000]
     min_seconds = 1.0 if quick else 3.0
     if args.smoke:
         n_base, seeds_all, batches, scale_n = 300, 2, [1], [300]
@@ -1442,10 +1461,12 @@ def main(argv=None) -> None:
     sharded, smoothed, fast_compiled = {}, {}, {}
     runs = [
         (m, b, 1, SMOOTHING, None, None, False)
-        for m in ("astar-prm", "prm")
+        for m in methods
         for b in batches
     ]
-    if not args.smoke:
+    if quick:
+        runs.append(("astar-prm", 64, 1, "gradient", None, None, False))
+    elif not args.smoke:
         big = max(batches)
         runs.append(("astar-prm", big, 2, SMOOTHING, None, None, False))
         runs.append(("astar-prm", 64, 1, "gradient", None, None, False))
@@ -1518,7 +1539,7 @@ def main(argv=None) -> None:
             f"{res['ms_per_plan']:.2f} ms/plan, "
             f"{res['peak_rss_mib']:.0f} MiB"
         )
-    for method in ("astar-prm", "prm"):
+    for method in methods:
         # Quality from the largest batch run of this method (>= 12 plans).
         done = [b for b in batches if (method, b) in batch_results]
         if done:
@@ -1533,7 +1554,7 @@ def main(argv=None) -> None:
 
     # Scaling: one roadmap per call.
     for n in scale_n:
-        for method in ("astar-prm", "prm"):
+        for method in methods:
             system = f"jaxprm {method}"
             if n == n_base and (method, 1) in batch_results:
                 res = batch_results[(method, 1)]
@@ -1634,13 +1655,22 @@ def main(argv=None) -> None:
         if 1000 in t and 10_000 in t:
             growth[f"{system} time N=1000 -> 10000"] = t[10_000] / t[1000]
 
-    log("profile ...")
-    prof_batch = 2 if args.smoke else 16 if quick else 64
-    profile = run_worker(
-        "profile",
-        dict(common, method="astar-prm", n_nodes=n_base, k=K, batch=prof_batch),
-        log,
-    )
+    if quick:
+        profile = dict(kind="profile", error="not run by --quick")
+    else:
+        log("profile ...")
+        prof_batch = 2 if args.smoke else 64
+        profile = run_worker(
+            "profile",
+            dict(
+                common,
+                method="astar-prm",
+                n_nodes=n_base,
+                k=K,
+                batch=prof_batch,
+            ),
+            log,
+        )
 
     machine.update(jax_meta)
     if ompl_installed:
@@ -1663,7 +1693,7 @@ def main(argv=None) -> None:
         fast_compiled,
     )
     report = dict(
-        mode="smoke" if args.smoke else "quick" if quick else "full",
+        mode=mode,
         started=time.strftime("%Y-%m-%d %H:%M:%S"),
         wall_s=time.perf_counter() - t_start,
         jax_cache=args.jax_cache,
