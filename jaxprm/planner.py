@@ -1363,6 +1363,7 @@ def plan_batch(
     cell_size=None,
     smoothing_weights=None,
     mesh=None,
+    keep_roadmap: bool | None = None,
 ) -> PlanResult:
     """Plans B problems in one compiled call.
 
@@ -1394,6 +1395,8 @@ def plan_batch(
         batch is split over them (`jaxprm.sharding`; padded to a multiple
         of the device count, the padding dropped) and the map replicated;
         the results are bit-identical to those of one device.
+      keep_roadmap: True or False sets `config.keep_roadmap` for this call
+        (static: the compile of the config with that value).
 
     Returns:
       `PlanResult` with a leading axis B. A problem whose start or goal is
@@ -1403,6 +1406,7 @@ def plan_batch(
     Raises:
       ValueError: for shapes that disagree or invalid parameter values.
     """
+    config = with_keep_roadmap(config, keep_roadmap)
     keys, grid_map, map_axis, s, g, params, _ = prepare_batch(
         grid_maps,
         starts,
@@ -1420,6 +1424,15 @@ def plan_batch(
         smoothing_weights=smoothing_weights,
     )
     return _run_batch(keys, grid_map, s, g, params, config, map_axis, mesh)
+
+
+def with_keep_roadmap(config: PlannerConfig, keep_roadmap) -> PlannerConfig:
+    """`config` with `keep_roadmap` set where it is given (True or False)."""
+    if keep_roadmap is None:
+        return config
+    if not isinstance(keep_roadmap, bool | np.bool_):
+        raise ValueError(f"keep_roadmap={keep_roadmap!r} must be True or False")
+    return dataclasses.replace(config, keep_roadmap=bool(keep_roadmap))
 
 
 def _run_batch(keys, grid_map, starts, goals, params, config, map_axis, mesh):
@@ -1504,6 +1517,7 @@ def plan(
     score_weight=0.5,
     cell_size=None,
     smoothing_weights=None,
+    keep_roadmap: bool | None = None,
 ) -> PlanResult:
     """Plans one problem.
 
@@ -1515,6 +1529,8 @@ def plan(
       config: static `PlannerConfig` (default `PlannerConfig()`).
       k, radius, eta, mu, corridor_fraction, corridor_width, score_weight,
         cell_size, smoothing_weights: scalars, as in `plan_batch`.
+      keep_roadmap: True or False sets `config.keep_roadmap` (as in
+        `plan_batch`): with True, `result.roadmap` is the roadmap.
 
     Returns:
       An unbatched `PlanResult`.
@@ -1533,6 +1549,7 @@ def plan(
       True
     """
     config = PlannerConfig() if config is None else config
+    config = with_keep_roadmap(config, keep_roadmap)
     if not isinstance(grid_map, GridMap) or grid_map.batch_shape:
         raise ValueError("plan needs a single (unbatched) GridMap")
     start = _as_points("start", start, None)

@@ -185,6 +185,9 @@ CATALOGUE = [
         lambda w: w.plan(smoothing_weights=(1.0, 2.0))),
     Bad("plan, plan_batch", "a parameter of the wrong type", V,
         "radius must be numeric", lambda w: w.plan(radius="big")),
+    Bad("plan, plan_batch", "keep_roadmap not True or False", V,
+        "keep_roadmap='yes' must be True or False",
+        lambda w: w.plan(keep_roadmap="yes")),
     # PlannerConfig.
     Bad("PlannerConfig", "n_nodes too small", V, "n_nodes=1 must be >= 2",
         lambda w: PlannerConfig(n_nodes=1)),

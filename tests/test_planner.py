@@ -315,6 +315,33 @@ def test_heuristics_and_weighted_astar(room):
     assert float(pot.cost) >= float(base.cost) - 1e-4
 
 
+def test_keep_roadmap_keyword_sets_the_config(room):
+    # plan(..., keep_roadmap=True) is the configuration with
+    # keep_roadmap=True: the same compile and the same result.
+    grid_map, _ = room
+    key = jax.random.key(2)
+    base = plan(grid_map, START, GOAL, key, cfg(), radius=RADIUS)
+    before = _plan_jit._cache_size()
+    kept = plan(
+        grid_map,
+        START,
+        GOAL,
+        key,
+        cfg(keep_roadmap=False),
+        radius=RADIUS,
+        keep_roadmap=True,
+    )
+    assert _plan_jit._cache_size() == before
+    assert kept.roadmap is not None
+    for a, b in zip(jax.tree.leaves(kept), jax.tree.leaves(base), strict=True):
+        assert np.array_equal(a, b, equal_nan=True)
+    for bad in ("yes", 1, 0.5):
+        with pytest.raises(ValueError, match="keep_roadmap=.* must be True"):
+            plan_batch(
+                grid_map, [START], [GOAL], key[None], cfg(), keep_roadmap=bad
+            )
+
+
 BAD_PLAN_INPUTS = [
     (dict(start=(-1.0, 2.0)), "start=.*off the map"),
     (dict(start=(15.25, 15.0)), "start=.*inside an obstacle"),
