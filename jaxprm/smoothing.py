@@ -81,7 +81,7 @@ import numpy as np
 import optax
 
 from .maps import GridMap, bilinear_cell, safe_norm, sdf_at
-from .metrics import MIN_SEGMENT_M
+from .metrics import MIN_SEGMENT_M, PathMetrics, path_metrics
 
 # Temperature (1/m) of the log-sum-exp smooth maximum of 1/d_eff.
 DEFAULT_TEMPERATURE = 0.1
@@ -133,6 +133,10 @@ class SmoothResult(NamedTuple):
     cost_history: jax.Array  # [steps], float32, cost of iterate k
     cost_before: jax.Array  # [], float32, cost of the input waypoints
     cost_after: jax.Array  # [], float32, cost of `waypoints`
+    # `metrics.path_metrics` of `waypoints` on the map (length,
+    # smoothness, certified least clearance, max curvature and the paper's
+    # two constraints); None from `dynamic.smooth_timed_path`.
+    metrics: PathMetrics | None = None
 
 
 def _check_waypoints(waypoints: jax.Array) -> None:
@@ -317,6 +321,8 @@ def smooth_path(
     temperature=DEFAULT_TEMPERATURE,
     softness=DEFAULT_SOFTNESS,
     lipschitz: bool = True,
+    min_clearance_m=0.5,
+    max_curvature_per_m=0.3,
 ) -> SmoothResult:
     """Minimises `trajectory_cost` over the interior waypoints.
 
@@ -347,11 +353,15 @@ def smooth_path(
       temperature: [] see `trajectory_cost` (traced).
       softness: [] see `trajectory_cost` (traced).
       lipschitz: static, see `trajectory_cost`.
+      min_clearance_m, max_curvature_per_m: [] the constraints that
+        `metrics` checks (the paper's 0.5 m and 0.3 1/m; traced).
 
     Returns:
       A `SmoothResult`. `cost_history[k]` is the cost of iterate k (k = 0
-      the input), before its update. The result is not certified: check it
-      with `collision.certify_segments`.
+      the input), before its update; `metrics` are the result's length,
+      smoothness, least clearance and curvature and whether the two
+      constraints hold. The result is not certified: check it with
+      `collision.certify_segments`.
 
     Raises:
       ValueError: for waypoints that are not [M, 2] with M >= 2 or a
@@ -382,7 +392,15 @@ def smooth_path(
             q, field, weights, radius, temperature, softness, lipschitz
         )
 
-    return _minimise(waypoints, cost, optimizer, steps)
+    out = _minimise(waypoints, cost, optimizer, steps)
+    figures = path_metrics(
+        grid_map,
+        out.waypoints,
+        jnp.int32(waypoints.shape[0]),
+        min_clearance_m=min_clearance_m,
+        max_curvature_per_m=max_curvature_per_m,
+    )
+    return out._replace(metrics=figures)
 
 
 def _minimise(waypoints, cost, optimizer, steps: int) -> SmoothResult:

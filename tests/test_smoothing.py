@@ -16,7 +16,7 @@ from scipy.special import logsumexp
 
 from jaxprm.collision import certify_segments
 from jaxprm.maps import GridMap, pixel_to_world, sdf_at
-from jaxprm.metrics import max_curvature, path_length
+from jaxprm.metrics import max_curvature, path_length, path_metrics
 from jaxprm.smoothing import (
     DEFAULT_SOFTNESS,
     DEFAULT_TEMPERATURE,
@@ -358,6 +358,14 @@ def test_smooth_path_detour_gets_shorter_and_stays_free():
     np.testing.assert_allclose(out.cost_after, direct, rtol=1e-5)
     # Curvature goes down too.
     assert float(kappa(out.waypoints, full)) < float(kappa(q, full))
+    # The constraint figures are those of the returned waypoints.
+    want = jax.jit(path_metrics)(grid_map, out.waypoints, full)
+    assert out.metrics._fields == want._fields
+    for name, got, ref in zip(want._fields, out.metrics, want, strict=True):
+        assert np.array_equal(got, ref), name
+    assert bool(out.metrics.clearance_ok) == (
+        float(out.metrics.min_clearance) >= 0.5
+    )
 
 
 OPTIMIZERS = {
@@ -455,7 +463,8 @@ def test_smooth_path_vmap_matches_loop():
     batched = run(batch, radii)
     for i in range(len(shifts)):
         one = smooth_jit(batch[i], grid_map, radii[i])
-        for a, b in zip(batched, one, strict=True):
+        leaves = jax.tree.leaves(batched), jax.tree.leaves(one)
+        for a, b in zip(*leaves, strict=True):
             np.testing.assert_allclose(
                 np.asarray(a)[i], np.asarray(b), rtol=1e-5, atol=1e-5
             )
