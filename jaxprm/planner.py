@@ -1406,7 +1406,7 @@ def plan_batch(
     Raises:
       ValueError: for shapes that disagree or invalid parameter values.
     """
-    config = with_keep_roadmap(config, keep_roadmap)
+    config = _with_keep_roadmap(config, keep_roadmap)
     keys, grid_map, map_axis, s, g, params, _ = prepare_batch(
         grid_maps,
         starts,
@@ -1426,7 +1426,7 @@ def plan_batch(
     return _run_batch(keys, grid_map, s, g, params, config, map_axis, mesh)
 
 
-def with_keep_roadmap(config: PlannerConfig, keep_roadmap) -> PlannerConfig:
+def _with_keep_roadmap(config: PlannerConfig, keep_roadmap) -> PlannerConfig:
     """`config` with `keep_roadmap` set where it is given (True or False)."""
     if keep_roadmap is None:
         return config
@@ -1549,7 +1549,7 @@ def plan(
       True
     """
     config = PlannerConfig() if config is None else config
-    config = with_keep_roadmap(config, keep_roadmap)
+    config = _with_keep_roadmap(config, keep_roadmap)
     if not isinstance(grid_map, GridMap) or grid_map.batch_shape:
         raise ValueError("plan needs a single (unbatched) GridMap")
     start = _as_points("start", start, None)
