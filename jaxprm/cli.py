@@ -93,6 +93,24 @@ _PLAN_FLAG_FIELDS = {
 }
 
 
+def _smoothing_settings(config, rate) -> dict:
+    """The smoother's settings for `jaxprm plan`'s JSON: the gradient
+    smoother's steps and Adam step (metres; `rate`, the --smoothing-rate
+    flag, or the default optimizer's), the B-spline's rounds; None where
+    the chosen smoother does not use the setting."""
+    from .smoothing import DEFAULT_LEARNING_RATE
+
+    gradient = config.smoothing == "gradient"
+    rate = DEFAULT_LEARNING_RATE if rate is None else rate
+    return {
+        "smoothing_steps": config.smoothing_steps if gradient else None,
+        "smoothing_rate": rate if gradient else None,
+        "bspline_rounds": (
+            config.bspline_rounds if config.smoothing == "bspline" else None
+        ),
+    }
+
+
 def _plan_config(args):
     """(`PlannerConfig` of `plan`'s flags and `--option` items, the
     items as {name: value})."""
@@ -181,8 +199,7 @@ def cmd_plan(args) -> int:
             "seed": args.seed,
             "radius": args.radius,
             "smoothing": config.smoothing,
-            "smoothing_steps": config.smoothing_steps,
-            "smoothing_rate": args.smoothing_rate,
+            **_smoothing_settings(config, args.smoothing_rate),
             "options": options,
             "fast_compile": args.fast_compile,
         },

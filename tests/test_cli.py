@@ -6,8 +6,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxprm import FAST_COMPILE, save_ros_map
-from jaxprm.cli import _plan_config, build_parser, main
+from jaxprm import FAST_COMPILE, PlannerConfig, save_ros_map
+from jaxprm.cli import _plan_config, _smoothing_settings, build_parser, main
 from jaxprm.planner import plan_function
 
 
@@ -55,6 +55,9 @@ def test_plan_writes_json_and_png(small_map, tmp_path, capsys):
     assert record["inputs"]["fast_compile"] is True
     # --smoothing none: the shortcut path, unsmoothed.
     assert record["inputs"]["smoothing"] == "none"
+    # The settings of the smoothers it does not run are not recorded.
+    for name in ("smoothing_steps", "smoothing_rate", "bspline_rounds"):
+        assert record["inputs"][name] is None, name
     metrics = record["metrics"]
     assert metrics["smoothed"] is False
     assert metrics["length"] == metrics["shortcut_length"]
@@ -67,6 +70,22 @@ def test_plan_writes_json_and_png(small_map, tmp_path, capsys):
     np.testing.assert_allclose(seg, record["metrics"]["length"], rtol=1e-4)
     assert (out / "plan.png").stat().st_size > 1000
     assert "success=True" in capsys.readouterr().out
+
+
+def test_plan_json_records_the_smoothers_settings():
+    assert _smoothing_settings(PlannerConfig(), None) == {
+        "smoothing_steps": 200,
+        "smoothing_rate": 0.1,
+        "bspline_rounds": None,
+    }
+    gradient = PlannerConfig(smoothing_steps=50)
+    assert _smoothing_settings(gradient, 0.2)["smoothing_rate"] == 0.2
+    bspline = PlannerConfig(smoothing="bspline", bspline_rounds=32)
+    assert _smoothing_settings(bspline, None) == {
+        "smoothing_steps": None,
+        "smoothing_rate": None,
+        "bspline_rounds": 32,
+    }
 
 
 def test_plan_smoothing_flags_and_options(small_map):
