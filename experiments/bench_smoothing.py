@@ -231,7 +231,7 @@ def main() -> None:
     metrics = jax.jit(jax.vmap(path_metrics, in_axes=(None, 0, 0)))
     before_poly = metrics(grid_map, jnp.asarray(points), jnp.asarray(counts))
     before = metrics(grid_map, waypoints, full)
-    after = metrics(grid_map, result.waypoints, full)
+    after = result.metrics  # path_metrics of the smoothed waypoints
 
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} CPU cores, "
