@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
@@ -592,9 +593,24 @@ def _as_occupancy(occupancy, what: str) -> np.ndarray:
 # ROS map_server YAML.
 
 
+class _RosYamlLoader(yaml.SafeLoader):
+    """PyYAML's safe loader that also reads exponent floats without a dot.
+
+    PyYAML follows YAML 1.1, where `5e-2` and `1e3` are strings; ROS's
+    map_server (yaml-cpp, YAML 1.2) reads them as numbers, and so do we.
+    """
+
+
+_RosYamlLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
+
+
 def _read_ros_yaml(path: Path) -> _RosMeta:
     try:
-        doc = yaml.safe_load(path.read_text())
+        doc = yaml.load(path.read_text(), Loader=_RosYamlLoader)
     except UnicodeDecodeError as e:
         raise ValueError(f"{path}: not a text YAML file ({e})") from None
     except yaml.YAMLError as e:

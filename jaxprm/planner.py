@@ -1096,6 +1096,13 @@ def _param_array(name: str, value, batch: int, dtype) -> np.ndarray:
 def _check_range(name, arr, lo=None, hi=None, lo_open=False):
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name}={_show(arr)} must be finite")
+    with np.errstate(over="ignore"):
+        single = np.asarray(arr, np.float32)
+    if not np.all(np.isfinite(single)):
+        raise ValueError(
+            f"{name}={_show(arr[~np.isfinite(single)])} must be finite in "
+            "float32 (magnitude below 3.4e38), the precision it is planned in"
+        )
     if lo is not None:
         bad = arr <= lo if lo_open else arr < lo
         if np.any(bad):
@@ -1151,6 +1158,9 @@ def _host_clearance(occ, res, origin, xy, reach_cells) -> np.ndarray:
     """
     h, w = occ.shape
     out = np.empty(len(xy))
+    # Outside the map is an obstacle, so no point of it is farther than
+    # max(h, w) cells from one: a larger window would only cost memory.
+    reach_cells = min(reach_cells, max(h, w) + 1)
     r = int(math.ceil(reach_cells)) + 1
     for i, (x, y) in enumerate(xy):
         col = (x - origin[0]) / res - 0.5

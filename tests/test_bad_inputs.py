@@ -168,6 +168,12 @@ CATALOGUE = [
         lambda w: w.plan(radius=-0.1)),
     Bad("plan, plan_batch", "radius NaN or inf", V,
         "radius=nan must be finite", lambda w: w.plan(radius=np.nan)),
+    Bad("plan, plan_batch", "a parameter beyond float32 range", V,
+        "radius=1e+39 must be finite in float32",
+        lambda w: w.plan(radius=1e39)),
+    Bad("plan", "radius far larger than the map (no window of that size is "
+        "built)", V, "within the radius 1e+06 m",
+        lambda w: w.plan(radius=1e6)),
     Bad("plan, plan_batch", "eta < 1 (or NaN, inf)", V,
         "eta=0.5 must be >= 1", lambda w: w.plan(eta=0.5)),
     Bad("plan, plan_batch", "mu negative (or NaN, inf)", V,
@@ -302,7 +308,8 @@ CATALOGUE = [
         "thresholds, mode, negate)", V, "resolution=-1 must be finite and > 0",
         lambda w: jaxprm.load_map(
             w.yaml_with("r.yaml", "image: room.pgm\nresolution: -1\n"))),
-    Bad("load_map", "YAML: a number beyond float range", V,
+    Bad("load_map", "YAML: a number beyond float range (`1e400` too: "
+        "exponents without a dot are numbers, as in ROS)", V,
         "must be finite and > 0",
         lambda w: jaxprm.load_map(w.yaml_with(
             "h.yaml", "image: room.pgm\nresolution: " + "9" * 400 + "\n"))),

@@ -92,6 +92,28 @@ def test_save_ros_map_from_grid_map_uses_its_frame(tmp_path):
     assert reference_problem(path) is None
 
 
+def test_ros_yaml_reads_exponent_floats_without_a_dot(tmp_path):
+    # ROS map_server (YAML 1.2) reads `5e-2` as a number; YAML 1.1 would
+    # make it a string.
+    occ = _occ()
+    save_ros_map(occ, tmp_path / "m.yaml", 0.05)
+    path = _write_yaml(
+        tmp_path / "sci.yaml",
+        image="m.pgm",
+        resolution="5e-2",
+        origin="[-1E1, 2e+0, 0]",
+        occupied_thresh="65e-2",
+        free_thresh="1.96e-1",
+        negate=0,
+    )
+    m = load_map(path)
+    assert float(m.resolution) == np.float32(0.05)
+    np.testing.assert_array_equal(np.asarray(m.origin), [-10.0, 2.0])
+    np.testing.assert_array_equal(np.asarray(m.occupancy), occ)
+    with _raises(path, "resolution=inf must be finite and > 0"):
+        load_map(_write_yaml(path, image="m.pgm", resolution="1e400"))
+
+
 def test_explicit_resolution_and_origin_override_yaml(tmp_path):
     path = save_ros_map(
         _occ(),
