@@ -953,6 +953,8 @@ def _finish_plan(
     start to goal and `cost` the goal's search cost. Shortcuts, smooths,
     certifies and measures the path and sets the status bits.
     """
+    # An array, not a Python bool: ~True is -2, which would set the bit.
+    search_done = jnp.asarray(search_done, bool)
     reached = start_ok & goal_ok & jnp.isfinite(cost) & search_done
     raw_points = xy[node_path.nodes]
     raw_count = jnp.where(reached, node_path.count, 0)

@@ -14,6 +14,7 @@ from jaxprm import (
     GridMap,
     PlannerConfig,
     ReplanConfig,
+    Status,
     plan_batch,
     replan,
     replan_batch,
@@ -105,6 +106,25 @@ def test_replanned_paths_are_collision_free_in_the_new_map(scene, replanned):
             assert np.array_equal(pts[-1], np.float32(GOAL))
             assert oracle.path_distance(pts) > RADIUS
         assert float(replanned.plan.min_clearance[i]) > RADIUS
+
+
+def test_converged_replans_carry_no_status_bit(scene, replanned):
+    # The room's relaxations settle in a few sweeps, far below max_sweeps.
+    status = np.asarray(replanned.plan.status)
+    assert (np.asarray(replanned.sweeps) < CONFIG.planner.n_nodes // 4).all()
+    assert not (status & int(Status.NOT_CONVERGED)).any()
+    ok = np.asarray(replanned.success)
+    np.testing.assert_array_equal(status[ok], 0)
+    one_replan = replan(
+        one(scene["first"].roadmap, 0),
+        scene["far"],
+        START,
+        GOAL,
+        jax.random.key(3),
+        CONFIG,
+        radius=RADIUS,
+    )
+    assert bool(one_replan.success) and int(one_replan.plan.status) == 0
 
 
 def test_blocked_edges_are_never_used(scene, replanned):
