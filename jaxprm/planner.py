@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import functools
 import math
 from collections.abc import Sequence
 from typing import Any, NamedTuple
@@ -30,6 +31,7 @@ import numpy as np
 import optax
 
 from . import (
+    collision,
     metrics,
     resources,
     roadmap,
@@ -1493,7 +1495,16 @@ def _xy(p) -> str:
     return "(" + ", ".join(f"{float(v):g}" for v in p) + ")"
 
 
-def _check_endpoint(name, xy, occ, res, origin, radius):
+@functools.partial(jax.jit, static_argnames="window")
+def _certified_endpoint(grid_map: GridMap, xy, radius, window: int):
+    """(certified free, certified clearance in metres) of one [2] point."""
+    bound = collision.clearance_lower_bound(grid_map, xy, window)
+    return collision.points_free(grid_map, xy, radius, window), bound
+
+
+def _check_endpoint(name, xy, occ, res, origin, radius, grid_map, window):
+    """Raises ValueError unless the point is on the map, farther than the
+    radius from every obstacle, and certified so by the planner's check."""
     h, w = occ.shape
     x, y = xy
     lo = origin
@@ -1511,6 +1522,18 @@ def _check_endpoint(name, xy, occ, res, origin, radius):
             else (f"{d:.3g} m from an obstacle, within the radius {radius:g} m")
         )
         raise ValueError(f"{name}=({x:g}, {y:g}) is {where}")
+    free, bound = _certified_endpoint(
+        grid_map, np.asarray(xy, np.float32), np.float32(radius), window
+    )
+    if not bool(free):
+        raise ValueError(
+            f"{name}=({x:g}, {y:g}) is {d:.3g} m from an obstacle, but the "
+            f"collision certificate proves only {float(bound):.3g} m there, "
+            f"not more than the radius {radius:g} m; farther than "
+            f"PlannerConfig.window ({window} cell{'s' * (window != 1)}) from "
+            "obstacles its bound may fall short by up to 1.63 cells: move "
+            "the point or raise window"
+        )
 
 
 def plan(
@@ -1608,8 +1631,8 @@ def plan(
     )
     occ, res, origin = views[0]
     r = float(np.asarray(params.radius)[0])
-    _check_endpoint("start", start, occ, res, origin, r)
-    _check_endpoint("goal", goal, occ, res, origin, r)
+    for name, xy in (("start", start), ("goal", goal)):
+        _check_endpoint(name, xy, occ, res, origin, r, gm, config.window)
     run = plan_function(config.compiler_options)
     batched = run(keys_b, gm, s, g, params, config, map_axis)
     return jax.tree.map(lambda x: x[0], batched)

@@ -1021,8 +1021,10 @@ def replan(
     )
     occ, res, origin = views[0]
     r = float(np.asarray(p.radius)[0])
-    _check_endpoint("start", start, occ, res, origin, r)
-    _check_endpoint("goal", goal, occ, res, origin, r)
+    for name, xy in (("start", start), ("goal", goal)):
+        _check_endpoint(
+            name, xy, occ, res, origin, r, gm, config.planner.window
+        )
     config = _resolved(config, 1)
     run = replan_function(config.compiler_options)
     out = run(keys, roadmap, gm, prev, s, g, p, config, axes)

@@ -141,6 +141,10 @@ CATALOGUE = [
     Bad("plan", "start within the radius of an obstacle", V,
         "m from an obstacle, within the radius 0.5 m",
         lambda w: w.plan(start=NEAR_BLOCK, radius=0.5)),
+    Bad("plan", "start clear, but not by a margin the collision certificate "
+        "can prove (a larger `PlannerConfig.window` proves more)", V,
+        "certificate proves only",
+        lambda w: w.plan(start=(3.9, 6.75), radius=1.0)),
     Bad("plan", "goal off the map, in or near an obstacle", V,
         "goal=(5.75, 6.75) is inside an obstacle",
         lambda w: w.plan(goal=IN_BLOCK)),

@@ -357,6 +357,42 @@ BAD_PLAN_INPUTS = [
 ]
 
 
+def test_plan_raises_exactly_where_the_planner_cannot_certify_the_start(room):
+    # Starts approaching the room's left wall (its face at x = 0.5 m) with a
+    # radius of two cells: the exact clearance is always above the radius,
+    # the certificate's bound is not; plan raises where plan_batch flags.
+    grid_map, _ = room
+    radius = 1.0
+    starts = [(x, 9.6) for x in np.linspace(1.55, 3.5, 14)]
+    batch = plan_batch(
+        grid_map,
+        starts,
+        [GOAL] * len(starts),
+        jax.random.split(jax.random.key(2), len(starts)),
+        cfg(),
+        radius=radius,
+    )
+    flagged = (np.asarray(batch.status) & int(Status.INVALID_START)) != 0
+    assert 0 < flagged.sum() < len(starts)
+    for start, flag in zip(starts, flagged, strict=True):
+        assert start[0] - 0.5 > radius  # clear by the exact distance
+        if flag:
+            with pytest.raises(ValueError, match="certificate proves only"):
+                plan(
+                    grid_map,
+                    start,
+                    GOAL,
+                    jax.random.key(0),
+                    cfg(),
+                    radius=radius,
+                )
+        else:
+            one = plan(
+                grid_map, start, GOAL, jax.random.key(0), cfg(), radius=radius
+            )
+            assert not int(one.status) & int(Status.INVALID_START)
+
+
 @pytest.mark.parametrize("change, message", BAD_PLAN_INPUTS)
 def test_bad_plan_inputs_raise(room, change, message):
     grid_map, _ = room
