@@ -482,6 +482,10 @@ def save_movingai_map(occupancy, path) -> Path:
 
 
 def _existing_file(path) -> Path:
+    if not isinstance(path, str | os.PathLike) or isinstance(path, bytes):
+        raise ValueError(
+            f"map path must be a str or os.PathLike, got {type(path).__name__}"
+        )
     path = Path(os.fspath(path))
     if not path.exists():
         raise FileNotFoundError(f"{path}: map file not found")

@@ -136,6 +136,8 @@ class GridMap:
 
 def check_resolution(resolution) -> float:
     """Returns `resolution` as a float, or raises if it is not finite > 0."""
+    if isinstance(resolution, bool | np.bool_):
+        raise ValueError(f"resolution must be a number, got {resolution!r}")
     try:
         value = float(resolution)
     except OverflowError:  # an int beyond float range

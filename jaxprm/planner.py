@@ -22,6 +22,7 @@ import dataclasses
 import enum
 import functools
 import math
+import numbers
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
@@ -217,6 +218,10 @@ class PlannerConfig:
         pairs = xla_options.as_option_pairs(self.compiler_options)
         object.__setattr__(self, "compiler_options", pairs)
         check_config(self)
+        # numpy scalars become Python ones, so equal configs hash alike.
+        for name in ("edge_buffer", "pair_buffer"):
+            object.__setattr__(self, name, float(getattr(self, name)))
+        object.__setattr__(self, "keep_roadmap", bool(self.keep_roadmap))
 
     @property
     def candidates(self) -> int:
@@ -333,12 +338,25 @@ def check_config(config: PlannerConfig) -> None:
         )
     for name in ("edge_buffer", "pair_buffer"):
         value = getattr(config, name)
-        if not (
-            isinstance(value, int | float)
-            and not isinstance(value, bool)
-            and 0.0 < value <= 1.0
+        if not isinstance(value, numbers.Real) or isinstance(
+            value, bool | np.bool_
         ):
+            raise ValueError(f"{name}={value!r} must be a number in (0, 1]")
+        if not 0.0 < value <= 1.0:
             raise ValueError(f"{name}={value!r} must be in (0, 1]")
+    if not isinstance(config.keep_roadmap, bool | np.bool_):
+        raise ValueError(
+            f"keep_roadmap={config.keep_roadmap!r} must be True or False"
+        )
+    opt = config.optimizer
+    if opt is not None and not (
+        callable(getattr(opt, "init", None))
+        and callable(getattr(opt, "update", None))
+    ):
+        raise ValueError(
+            f"optimizer={opt!r} must be None or an optax "
+            "GradientTransformation, e.g. optax.adam(0.1)"
+        )
 
 
 class PlanParams(NamedTuple):
