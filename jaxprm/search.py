@@ -97,7 +97,9 @@ class SearchResult(NamedTuple):
     cost: jax.Array  # [N] float32, g values (inf where unreached)
     parent: jax.Array  # [N] int32, parent node, N where none
     sweeps: jax.Array  # [] int32, relaxation sweeps run
-    converged: jax.Array  # [] bool, the last sweep changed nothing
+    # [] bool, the last sweep changed nothing or N - 1 sweeps ran (as many as
+    # any shortest path has edges: Bellman-Ford's bound)
+    converged: jax.Array
 
 
 class Path(NamedTuple):
@@ -399,7 +401,7 @@ def relax(
         cost=g[pos_of],
         parent=parent[pos_of],
         sweeps=sweeps,
-        converged=~changed,
+        converged=~changed | (sweeps >= n - 1),
     )
 
 

@@ -149,6 +149,20 @@ def test_unreachable_and_overflow():
     assert not bool(capped.converged) and int(capped.sweeps) == 3
 
 
+@pytest.mark.parametrize("n", [2, 6])
+def test_n_minus_one_sweeps_are_converged(n):
+    # A chain 0-1-...-(n-1) in one block, visited in index order: every
+    # sweep settles one more node, the last one in sweep n - 1, which
+    # therefore still changes something.
+    nbr = np.full((n, 2), n, np.int32)
+    nbr[:-1, 0] = np.arange(1, n)
+    nbr[1:, 1] = np.arange(n - 1)
+    weight = np.where(nbr < n, 1.0, np.inf).astype(np.float32)
+    res = relax(jnp.asarray(nbr), jnp.asarray(weight), 0, n - 1)
+    np.testing.assert_array_equal(res.cost, np.arange(n, dtype=np.float32))
+    assert int(res.sweeps) == n - 1 and bool(res.converged)
+
+
 def test_eager_equals_jit():
     rng = np.random.default_rng(42)
     nbr, weight = random_graph(rng, n=20, k=3)
