@@ -164,6 +164,8 @@ def cmd_plan(args) -> int:
     from . import map_files, plot
     from .planner import describe, plan
 
+    if not 0 <= args.seed < 2**32:
+        raise ValueError(f"--seed {args.seed} must be in [0, 2**32)")
     map_path = Path(args.map) if args.map else _default_map()
     config, options = _plan_config(args)
     grid_map = map_files.load_map(map_path)

@@ -227,8 +227,11 @@ class SweepSpec:
         if isinstance(self.seeds, int | np.integer) and not isinstance(
             self.seeds, bool
         ):
-            if self.seeds < 1:
-                raise ValueError(f"seeds={self.seeds} must be >= 1")
+            if not 1 <= self.seeds <= 2**32:
+                raise ValueError(
+                    f"seeds={self.seeds} must be in [1, 2**32] (seeds are "
+                    "32-bit)"
+                )
             self.seeds = tuple(range(int(self.seeds)))
         else:
             self.seeds = _int_list("seeds", self.seeds, lo=0, hi=2**32 - 1)
@@ -543,6 +546,37 @@ def results_header(metric_columns: Sequence[str]) -> list[str]:
     ]
 
 
+# Columns that hold a number (or nothing) in every row a sweep writes.
+NUMERIC_INPUTS = frozenset(INPUT_COLUMNS) - {
+    "map",
+    "problem",
+    "bucket",
+    "method",
+    "heuristic",
+    "options",
+}
+NUMERIC_RUN_COLUMNS = frozenset(
+    {
+        "length_ratio",
+        "batch_size",
+        "chunk_plans",
+        "chunk_wall_s",
+        "time_per_plan_s",
+        "compile_s",
+    }
+)
+
+
+def _is_number_text(text: str) -> bool:
+    if text == "":
+        return True
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def read_results(path) -> tuple[list[str], list[dict[str, str]]]:
     """Reads and validates a results file.
 
@@ -556,8 +590,9 @@ def read_results(path) -> tuple[list[str], list[dict[str, str]]]:
       FileNotFoundError: if the file does not exist.
       ValueError: naming the file for anything a sweep cannot have
         written: undecodable or unparseable text, a wrong header, a row with
-        the wrong number of fields, a row whose `row_id` does not match its
-        inputs, duplicate rows or a bad `success` value.
+        the wrong number of fields, a field of a numeric column that is not
+        a number, a row whose `row_id` does not match its inputs, duplicate
+        rows or a bad `success` value.
     """
     path = Path(path)
     if not path.is_file():
@@ -594,6 +629,11 @@ def read_results(path) -> tuple[list[str], list[dict[str, str]]]:
         raise bad(f"wrong header {shown!r}")
     if not text.endswith("\n"):
         raise bad("the last line is incomplete")
+    numeric = [
+        *(c for c in INPUT_COLUMNS if c in NUMERIC_INPUTS),
+        *metrics,
+        *(c for c in tail if c in NUMERIC_RUN_COLUMNS),
+    ]
     rows = []
     seen: dict[str, int] = {}
     for line, rec in enumerate(records[1:], start=2):
@@ -602,6 +642,11 @@ def read_results(path) -> tuple[list[str], list[dict[str, str]]]:
                 f"line {line} has {len(rec)} fields, the header {len(header)}"
             )
         row = dict(zip(header, rec, strict=True))
+        for column in numeric:
+            if not _is_number_text(row[column]):
+                raise bad(
+                    f"line {line}: {column}={row[column]!r} is not a number"
+                )
         rid = row[KEY_COLUMN]
         if rid != row_id(row):
             raise bad(f"line {line}: row_id does not match the row's inputs")

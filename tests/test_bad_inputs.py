@@ -108,6 +108,16 @@ def _corrupt_results(w: Workspace, text: str):
     sweep.run_sweep(w.sweep_spec(out), progress=False)
 
 
+def _with_field(w: Workspace, column: str, value: str) -> str:
+    """A one-row results.csv, valid but for `column`, which holds `value`."""
+    header = sweep.results_header(["success", "length"])
+    row = dict.fromkeys(header, "")
+    row.update(map="m.yaml", method="prm", seed="0", success="1")
+    row[sweep.KEY_COLUMN] = sweep.row_id(row)
+    row[column] = value
+    return ",".join(header) + "\n" + ",".join(row[c] for c in header) + "\n"
+
+
 def _locked_sweep(w: Workspace):
     out = w.dir / "sweep-locked"
     out.mkdir(exist_ok=True)
@@ -384,6 +394,12 @@ CATALOGUE = [
     Bad("load_sweep_yaml", "unknown keys", V, "unknown key(s) ['foo', 'nodez']",
         lambda w: sweep.load_sweep_yaml(
             w.file("s.yaml", "maps: [a.yaml]\nnodez: 5\nfoo: 1\n"))),
+    Bad("SweepSpec", "a seed count beyond the 32-bit seeds", V,
+        "seeds=100000000000000000000 must be in [1, 2**32]",
+        lambda w: sweep.SweepSpec(maps=["m.yaml"], seeds=10**20)),
+    Bad("run_sweep", "a results.csv field that is not a number", V,
+        "line 2: length='abc' is not a number",
+        lambda w: _corrupt_results(w, _with_field(w, "length", "abc"))),
     Bad("run_sweep", "a corrupted results.csv", V,
         "not a valid results file: wrong header",
         lambda w: _corrupt_results(w, "a,b,c\n1,2,3\n")),

@@ -136,6 +136,11 @@ def test_render_writes_png(small_map, tmp_path):
         (["--option", "k_rule=5"], "k_rule=5 must be one of"),
         (["--smoothing-rate", "0"], "--smoothing-rate=0 must be > 0"),
         (["--smoothing-steps", "0"], "smoothing_steps=0 is too small"),
+        (["--seed", str(10**20)], r"--seed 10{20} must be in \[0, 2\*\*32\)"),
+        (
+            ["--start", "2", "2", "--goal", "17", "12", "--radius", "1e39"],
+            "radius=1e\\+39 must be finite in float32",
+        ),
     ],
 )
 def test_bad_input_prints_one_line_and_exits_2(

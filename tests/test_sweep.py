@@ -369,7 +369,11 @@ def test_corrupted_results_are_reported(work, full_run, tmp_path, capsys):
     seed_col = header.index("seed")
     edited = lines[1].split(",")
     edited[seed_col] = "99"
+    not_a_number = lines[1].split(",")
+    not_a_number[header.index("length")] = "abc"
     corruptions = {
+        "line 2: length='abc' is not a number": lines[0]
+        + ",".join(not_a_number),
         "wrong header": "a,b,c\n1,2,3\n",
         "empty file": "",
         "incomplete": good[:-5],
