@@ -406,6 +406,8 @@ def stack_maps(maps: Sequence[GridMap]) -> GridMap:
     lower-left corner, origin and world coordinates are unchanged; the
     padded cells are obstacles, exactly what the distance field already
     assumed outside each map, so free-space distances do not change.
+    Planning on the stack samples the padded extent; `plan_batch` given
+    the list keeps each map's own.
 
     Args:
       maps: single (unbatched) maps; resolutions and origins may differ.

@@ -371,6 +371,10 @@ class PlanParams(NamedTuple):
     score_weight: jax.Array  # float32 >= 0, Eq. 1's 0.5
     cell_size: jax.Array  # float32 metres, finest grid-hash cell side
     weights: smoothing.SmoothingWeights  # float32 (w1, w2, w3) of Eq. 2
+    # float32 [2] (width, height) in cells from the lower-left corner that
+    # uniform samples cover: the map's own size where a list of maps was
+    # padded to one shape
+    map_size: jax.Array
 
 
 class PlanResult(NamedTuple):
@@ -754,6 +758,7 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
         params.radius,
         config.window,
         field=field,
+        map_size=params.map_size,
     )
     # Endpoints closer than this would be coincident nodes, never joined.
     tiny = MIN_SEPARATION_CELLS * grid_map.resolution
@@ -1223,16 +1228,22 @@ def _normalise_keys(keys, batch: int):
 
 
 def _prepare_maps(grid_maps, batch: int):
-    """Returns (GridMap, map_axis) for one map, a stack, or a list."""
+    """Returns (GridMap, map_axis, sizes) for one map, a stack, or a list.
+
+    sizes: [B, 2] float32 (width, height) in cells of each problem's own
+    map: a listed map's size before `stack_maps` padded it.
+    """
     if isinstance(grid_maps, GridMap):
+        h, w = grid_maps.shape
+        sizes = np.broadcast_to(np.float32([w, h]), (batch, 2))
         if grid_maps.batch_shape == ():
-            return grid_maps, None
+            return grid_maps, None, sizes
         if grid_maps.batch_shape != (batch,):
             raise ValueError(
                 f"stacked maps have batch shape {grid_maps.batch_shape}, but "
                 f"there are {batch} problems"
             )
-        return grid_maps, 0
+        return grid_maps, 0, sizes
     if isinstance(grid_maps, Sequence) and all(
         isinstance(m, GridMap) for m in grid_maps
     ):
@@ -1240,20 +1251,33 @@ def _prepare_maps(grid_maps, batch: int):
             raise ValueError(
                 f"{len(grid_maps)} maps given for {batch} problems"
             )
-        return stack_maps(grid_maps), 0
+        sizes = np.float32([m.shape[::-1] for m in grid_maps])
+        return stack_maps(grid_maps), 0, sizes
     raise ValueError(
         "grid_maps must be a GridMap, a stacked GridMap or a list of GridMaps"
     )
 
 
-def _map_views(grid_map: GridMap, map_axis, batch: int):
-    """Host copies: per-problem (occupancy, resolution, origin) getters."""
+def _map_views(grid_map: GridMap, map_axis, batch: int, sizes=None):
+    """Host copies: per-problem (occupancy, resolution, origin).
+
+    sizes: optional [B, 2] (width, height) in cells of each problem's own
+    map; a padded map's view is cropped to it (padding is at the top and
+    right).
+    """
     occ = np.asarray(grid_map.occupancy)
     res = np.asarray(grid_map.resolution, np.float64)
     origin = np.asarray(grid_map.origin, np.float64)
     if map_axis is None:
         return [(occ, float(res), origin)] * batch
-    return [(occ[i], float(res[i]), origin[i]) for i in range(batch)]
+    views = []
+    for i in range(batch):
+        own = occ[i]
+        if sizes is not None:
+            w, h = (int(v) for v in sizes[i])
+            own = own[own.shape[0] - h :, :w]
+        views.append((own, float(res[i]), origin[i]))
+    return views
 
 
 def prepare_batch(
@@ -1297,8 +1321,8 @@ def prepare_batch(
             f"{starts.shape}"
         )
     keys = _normalise_keys(keys, batch)
-    grid_map, map_axis = _prepare_maps(grid_maps, batch)
-    views = _map_views(grid_map, map_axis, batch)
+    grid_map, map_axis, sizes = _prepare_maps(grid_maps, batch)
+    views = _map_views(grid_map, map_axis, batch, sizes)
 
     k = config.k_max if k is None else k
     k_arr = np.asarray(k)
@@ -1331,9 +1355,7 @@ def prepare_batch(
         _check_range("corridor_width", width, lo=0.0, lo_open=True)
     sw = _param_array("score_weight", score_weight, batch, float)
     _check_range("score_weight", sw, lo=0.0)
-    extent = np.array(
-        [[occ.shape[1] * res, occ.shape[0] * res] for occ, res, _ in views]
-    )
+    extent = sizes * np.array([res for _, res, _ in views])[:, None]
     if cell_size is None:
         cell = default_cell_size(config, extent, frac, width, straight)
     else:
@@ -1366,6 +1388,7 @@ def prepare_batch(
         score_weight=np.asarray(sw, np.float32),
         cell_size=np.asarray(cell, np.float32),
         weights=smoothing.SmoothingWeights(*weights),
+        map_size=np.array(sizes, np.float32),
     )
     return (
         keys,
@@ -1401,7 +1424,9 @@ def plan_batch(
 
     Args:
       grid_maps: one `GridMap` shared by all problems, a stacked `GridMap`
-        with leading axis B, or a list of B maps (padded and stacked).
+        with leading axis B, or a list of B maps (padded and stacked;
+        each problem samples and checks its endpoints in its own map's
+        extent, so it plans as it would alone).
       starts: [B, 2] world metres.
       goals: [B, 2] world metres.
       keys: [B] typed PRNG keys (`jax.random.split(key, B)`) or uint32

@@ -816,7 +816,7 @@ def _prepare(
     if previous_maps is None:
         prev, prev_axis = None, None
     else:
-        prev, prev_axis = _prepare_maps(previous_maps, batch)
+        prev, prev_axis, _ = _prepare_maps(previous_maps, batch)
         if prev.shape != grid_map.shape:
             raise ValueError(
                 f"previous_map shape {prev.shape} differs from the map's "

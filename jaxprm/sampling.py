@@ -26,11 +26,19 @@ class Nodes(NamedTuple):
     valid: jax.Array  # [N] bool, the disk of the robot is certified free
 
 
-def map_bounds(grid_map: GridMap) -> tuple[jax.Array, jax.Array]:
-    """World (x, y) of the lower-left and upper-right corners, metres."""
+def map_bounds(
+    grid_map: GridMap, map_size: jax.Array | None = None
+) -> tuple[jax.Array, jax.Array]:
+    """World (x, y) of the lower-left and upper-right corners, metres.
+
+    map_size: optional [2] float32 (width, height) in cells, for a map that
+    was padded at the top and right (`maps.stack_maps`); default its shape.
+    """
     h, w = grid_map.shape
+    if map_size is None:
+        map_size = jnp.array([w, h], jnp.float32)
     lo = grid_map.origin
-    hi = lo + jnp.array([w, h], jnp.float32) * grid_map.resolution
+    hi = lo + map_size * grid_map.resolution
     return lo, hi
 
 
@@ -46,6 +54,7 @@ def sample_nodes(
     window: int = 1,
     *,
     field: CollisionField | None = None,
+    map_size: jax.Array | None = None,
 ) -> Nodes:
     """Samples N nodes: S, G, the corridor share, then uniform ones.
 
@@ -62,13 +71,15 @@ def sample_nodes(
       window: static exact-window half-width of the point test, in cells.
       field: optional `collision.collision_field(grid_map, window)` (the
         same nodes, faster).
+      map_size: optional [2] (width, height) in cells the uniform samples
+        cover (see `map_bounds`).
 
     Returns:
       `Nodes`, with S and G validated like every other node.
     """
     n_free = n_nodes - 2
     key_along, key_across, key_uniform = jax.random.split(key, 3)
-    lo, hi = map_bounds(grid_map)
+    lo, hi = map_bounds(grid_map, map_size)
     uniform = jax.random.uniform(
         key_uniform, (n_free, 2), minval=lo[None], maxval=hi[None]
     )

@@ -464,6 +464,19 @@ def test_uint32_keys_and_lists_of_maps(room):
     assert np.array_equal(res.status, typed.status)
     for i in range(10):
         assert np.array_equal(res.waypoints(i), typed.waypoints(i))
+    # The small map, padded to the large one's shape in the list, samples
+    # only its own extent: each of its plans is its plan alone.
+    alone = plan_batch(
+        small, [START] * 5, goals[1::2], keys[1::2], cfg(), radius=RADIUS
+    )
+    for j, i in enumerate(range(1, 10, 2)):
+        np.testing.assert_array_equal(
+            res.roadmap.nodes[i], alone.roadmap.nodes[j]
+        )
+        np.testing.assert_array_equal(
+            res.roadmap.node_valid[i], alone.roadmap.node_valid[j]
+        )
+        assert np.array_equal(res.waypoints(i), alone.waypoints(j))
 
 
 @pytest.mark.parametrize("smoother", ["gradient", "bspline"])
@@ -569,6 +582,7 @@ def test_direct_edge_is_weighed_as_every_edge():
         score_weight=f32(0.5),
         cell_size=f32(2.0),
         weights=jaxprm.SmoothingWeights(1.0, 1.0, 1.0),
+        map_size=jnp.float32([60, 40]),
     )
     add = jax.jit(_add_direct_edge, static_argnames=("config",))
     nbr2, weight2 = add(
