@@ -87,10 +87,10 @@ class Status(enum.IntFlag):
 
 
 _STATUS_TEXT = {
-    Status.INVALID_START: "start is off the map or within the robot radius "
-    "of an obstacle",
-    Status.INVALID_GOAL: "goal is off the map, within the robot radius of an "
-    "obstacle, or equal to the start",
+    Status.INVALID_START: "start is off the map, or not certified farther "
+    "than the robot radius from every obstacle",
+    Status.INVALID_GOAL: "goal is off the map, not certified farther than "
+    "the robot radius from every obstacle, or equal to the start",
     Status.NO_PATH: "the roadmap does not connect start and goal",
     Status.KNN_OVERFLOW: "the neighbour search could not guarantee exact "
     "nearest candidates for some nodes (a very uneven sample; "
