@@ -63,6 +63,23 @@ from .smoothing import (
 # that float32 rounding cannot turn "distance > r" into a false acceptance.
 _EPS_CELLS = 1e-3
 
+# Times are float32 seconds: within +-MAX_TIME_S float32 rounds a time by at
+# most 2**-10 s (about 1 ms). Larger ones (an epoch timestamp) are refused
+# on the host and never certified by `check_timed`: give times from the
+# start of the scenario.
+MAX_TIME_S = 2.0**14
+
+
+def _check_times(name: str, times) -> None:
+    """Raises ValueError for times beyond +-MAX_TIME_S (host side)."""
+    big = np.abs(np.asarray(times, np.float64)) > MAX_TIME_S
+    if np.any(big):
+        raise ValueError(
+            f"{name} {np.asarray(times, np.float64)[big][0]:g} s is beyond "
+            f"+-{MAX_TIME_S:g} s: times are float32 seconds, so give them "
+            "from the start of the scenario"
+        )
+
 
 class MovingObstacles(NamedTuple):
     """Rounded axis-aligned boxes moving along piecewise-linear paths.
@@ -150,6 +167,7 @@ def moving_obstacles(discs=(), boxes=()) -> MovingObstacles:
             raise ValueError(f"obstacle {i}: values must be finite")
         if np.any(np.diff(t) < 0):
             raise ValueError(f"obstacle {i}: knot times must not decrease")
+        _check_times(f"obstacle {i}: knot time", t)
         parsed.append((half, rounding, t, c))
     k = max(len(p[2]) for p in parsed)
 
@@ -238,6 +256,7 @@ def timed_map(
         raise ValueError(f"times has shape {times.shape}, expected [{t}]")
     if not np.all(np.isfinite(times)) or np.any(np.diff(times) <= 0):
         raise ValueError("times must be finite and increasing")
+    _check_times("frame time", times)
     res = np.asarray(grid.resolution)
     org = np.asarray(grid.origin)
     if np.any(res != res[0]) or np.any(org != org[0]):
@@ -333,12 +352,18 @@ def _rasterise(occ, res, origin, half, rounding, a, b):
 
 
 def _centre_path(times, centres, t0, t1):
-    """Knots of a piecewise-linear centre path restricted to [t0, t1]."""
-    inside = (times > t0) & (times < t1)
-    ts = np.concatenate([[t0], times[inside], [t1]])
-    xs = np.interp(ts, times, centres[:, 0])
-    ys = np.interp(ts, times, centres[:, 1])
-    return np.stack([xs, ys], -1)
+    """Knots of a piecewise-linear centre path restricted to [t0, t1].
+
+    The interpolated centres at t0 and t1 and, between them, every knot of
+    the closed window as it is: both centres of a jump (a repeated knot
+    time), which interpolation would merge into one.
+    """
+    inside = (times >= t0) & (times <= t1)
+    ends = [
+        np.array([np.interp(t, times, centres[:, a]) for a in range(2)])
+        for t in (t0, t1)
+    ]
+    return np.concatenate([ends[0][None], centres[inside], ends[1][None]])
 
 
 def window_occupancy(timed: TimedMap, t0: float, t1: float) -> np.ndarray:
@@ -357,6 +382,7 @@ def window_occupancy(timed: TimedMap, t0: float, t1: float) -> np.ndarray:
     """
     if not t0 <= t1:
         raise ValueError(f"window [{t0}, {t1}] is empty")
+    _check_times("window time", [t0, t1])
     times = np.asarray(timed.times, np.float64)
     occ_frames = np.asarray(timed.frames.occupancy)
     start = np.concatenate([[-np.inf], times[1:]])
@@ -495,7 +521,8 @@ def time_trajectory(waypoints: jax.Array, count, speed, t0=0.0) -> jax.Array:
       waypoints: [M, 2] world metres; entries >= count are padding.
       count: [] int32 valid entries.
       speed: [] metres per second, > 0.
-      t0: [] start time, seconds.
+      t0: [] start time, seconds from the start of the scenario (times
+        are float32; `check_timed` certifies none beyond +-`MAX_TIME_S`).
 
     Returns:
       [M] float32 seconds: t0 + arc length / speed; padding gets the time
@@ -567,9 +594,11 @@ def _obstacle_check(obstacles, q0, q1, s0, s1, valid, radius, eps):
 
     dt = (s1 - s0)[:, None, None]
 
-    def robot_at(t):
+    def robot_at(t, jump_end):
+        # A segment of no duration is a jump: its start at the instant's
+        # lower end, its end at the upper one, so all of it is checked.
         f = (t - s0[:, None, None]) / jnp.where(dt > 0, dt, 1.0)
-        f = jnp.clip(jnp.where(dt > 0, f, 0.0), 0.0, 1.0)
+        f = jnp.clip(jnp.where(dt > 0, f, jump_end), 0.0, 1.0)
         return q0[:, None, None, :] + f[..., None] * (q1 - q0)[:, None, None]
 
     def obstacle_at(t):
@@ -588,8 +617,8 @@ def _obstacle_check(obstacles, q0, q1, s0, s1, valid, radius, eps):
         f = jnp.clip(f, 0.0, 1.0)
         return ca[None] + f[..., None] * (cb - ca)[None]
 
-    rel0 = robot_at(lo) - obstacle_at(lo)
-    rel1 = robot_at(hi) - obstacle_at(hi)
+    rel0 = robot_at(lo, 0.0) - obstacle_at(lo)
+    rel1 = robot_at(hi, 1.0) - obstacle_at(hi)
     half = jnp.broadcast_to(obstacles.half[None, :, None, :], rel0.shape)
     dist = _segment_box_distance(rel0, rel1, half)
     dist = dist - obstacles.rounding[None, :, None]
@@ -622,7 +651,9 @@ def check_timed(
       waypoints: [M, 2] world metres; entries >= count are padding.
       count: [] int32 valid waypoints (>= 2 for `ok`; a robot standing
         still is the same waypoint twice with two times).
-      times: [M] non-decreasing seconds (`time_trajectory`).
+      times: [M] non-decreasing seconds (`time_trajectory`), float32,
+        within +-`MAX_TIME_S`. Equal times make a jump: the whole segment
+        is checked at that instant.
       radius: [] robot radius, metres.
       trace_steps, dense_samples, window: static, the segment certificate
         (as `collision.certify_segments`).
@@ -630,7 +661,7 @@ def check_timed(
     Returns:
       `TimedCheck`; `ok` is never True for a trajectory that comes within
       `radius` of an obstacle at the moment it passes (nor for one whose
-      times decrease or are not finite).
+      times decrease, are not finite or lie beyond +-`MAX_TIME_S`).
     """
     _check_waypoints(waypoints)
     m = waypoints.shape[0]
@@ -643,7 +674,9 @@ def check_timed(
     q0, q1 = q[:-1], q[1:]
     s0, s1 = times[:-1], times[1:]
     valid = jnp.arange(m - 1) < count - 1
-    sane = jnp.isfinite(s0) & jnp.isfinite(s1) & (s1 >= s0)
+    sane = (
+        (jnp.abs(s0) <= MAX_TIME_S) & (jnp.abs(s1) <= MAX_TIME_S) & (s1 >= s0)
+    )
     base = timed.base
     eps = _EPS_CELLS * base.resolution
 
@@ -661,8 +694,10 @@ def check_timed(
         f = jnp.clip(jnp.where(jnp.isfinite(f), f, 0.0), 0.0, 1.0)
         return q0 + f[..., None] * (q1 - q0)
 
-    a = jax.vmap(at)(jnp.where(active, lo, s0[None]))
-    b = jax.vmap(at)(jnp.where(active, hi, s0[None]))
+    # A segment of no duration is a jump: all of it holds at that instant.
+    jump = (dt <= 0)[:, None]
+    a = jnp.where(jump, q0, jax.vmap(at)(jnp.where(active, lo, s0[None])))
+    b = jnp.where(jump, q1, jax.vmap(at)(jnp.where(active, hi, s0[None])))
 
     def per_frame(frame, a_f, b_f, act):
         return certify_segments(

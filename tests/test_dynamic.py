@@ -107,6 +107,44 @@ def test_timed_check_keeps_clear_at_every_sampled_time(scene):
         assert np.array_equal(np.asarray(got.free), np.asarray(res.free[i]))
 
 
+def test_a_jump_is_checked_whole_at_its_instant():
+    # Equal times: the robot is on all of the segment at that instant.
+    occ = walls()
+    occ[:, 20] = True  # a wall across the room, x in [20, 21]
+    across = jnp.asarray([[10.0, 15.0], [30.0, 15.0]])
+    along = jnp.asarray([[10.0, 15.0], [10.0, 25.0]])
+    now = jnp.asarray([1.0, 1.0])
+    walled = timed_map(GridMap.from_occupancy(occ, 1.0))
+    check = jax.jit(check_timed)
+    assert not bool(check(walled, across, 2, now, RADIUS).ok)
+    assert bool(check(walled, along, 2, now, RADIUS).ok)
+    # A disc standing at (10, 20) until t = 2, then gone to (35, 35).
+    disc = moving_obstacles(
+        discs=[(1.0, [2.0, 2.0], [[10.0, 20.0], [35.0, 35.0]])]
+    )
+    tm = timed_map(GridMap.from_occupancy(walls(), 1.0), None, disc)
+    assert not bool(check(tm, along, 2, now, RADIUS).ok)
+    assert bool(check(tm, along, 2, now + 2.5, RADIUS).ok)
+    # At the disc's own jump (t = 2) both of its places hold.
+    assert not bool(check(tm, along, 2, now + 1.0, RADIUS).ok)
+
+
+def test_times_beyond_the_float32_range_are_refused():
+    grid = GridMap.from_occupancy(walls(), 1.0)
+    far = 1.7e9  # an epoch timestamp: float32 rounds it by 64 s
+    with pytest.raises(ValueError, match="frame time 1.7e.09 s is beyond"):
+        timed_map([grid, grid], [0.0, far])
+    with pytest.raises(ValueError, match="obstacle 0: knot time"):
+        moving_obstacles(discs=[(1.0, [far], [[5.0, 5.0]])])
+    tm = timed_map(grid)
+    with pytest.raises(ValueError, match="window time"):
+        window_occupancy(tm, far, far + 1.0)
+    q = jnp.asarray([[5.0, 5.0], [6.0, 5.0]])
+    ok = jax.jit(check_timed)
+    assert bool(ok(tm, q, 2, jnp.asarray([1.0, 2.0]), RADIUS).ok)
+    assert not bool(ok(tm, q, 2, jnp.asarray([far, far + 1.0]), RADIUS).ok)
+
+
 def test_static_timed_check_equals_the_segment_certificate():
     occ = walls()
     occ[10:30, 19:21] = True
@@ -147,6 +185,22 @@ def test_window_map_covers_everything_the_obstacles_sweep(scene):
     assert not window_occupancy(tm, 9.0, 12.0)[10, 10]
     grid = window_map(tm, t0, t1)
     assert np.array_equal(np.asarray(grid.occupancy), win)
+
+
+def test_window_map_keeps_both_places_of_a_jump():
+    # The disc runs (30, 5) -> (30, 25) over [0, 5], then jumps to (10, 15).
+    disc = (1.0, [0.0, 5.0, 5.0, 10.0], [[30, 5], [30, 25], [10, 15], [10, 15]])
+    tm = timed_map(
+        GridMap.from_occupancy(walls(), 1.0), None, moving_obstacles([disc])
+    )
+    for t0, t1 in ((0.0, 10.0), (0.0, 5.0), (5.0, 6.0)):
+        win = window_occupancy(tm, t0, t1)
+        for t in np.linspace(t0, t1, 101):
+            for c in np.asarray(obstacle_centres(tm.obstacles, t))[:1]:
+                assert win[39 - int(np.floor(c[1])), int(np.floor(c[0]))]
+        # The jump's far end counts from the instant it happens.
+        assert win[39 - 15, 10] == (t1 >= 5.0)
+    assert window_occupancy(tm, 0.0, 10.0)[39 - 20, 30]  # passed at t = 3.75
 
 
 def test_timed_distance_is_the_frame_field_and_the_exact_obstacles(scene):
