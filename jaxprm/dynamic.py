@@ -142,8 +142,9 @@ def moving_obstacles(discs=(), boxes=()) -> MovingObstacles:
       ValueError: for shapes that disagree, non-finite values, negative
         sizes or decreasing knot times.
     """
-    items = [(np.zeros(2), float(r), t, c) for r, t, c in discs]
-    items += [(np.asarray(h, float), 0.0, t, c) for h, t, c in boxes]
+    discs, boxes = list(discs), list(boxes)
+    items = [(np.zeros(2), r, t, c) for r, t, c in discs]
+    items += [(h, 0.0, t, c) for h, t, c in boxes]
     if not items:
         return MovingObstacles(
             times=jnp.zeros((0, 1), jnp.float32),
@@ -153,14 +154,26 @@ def moving_obstacles(discs=(), boxes=()) -> MovingObstacles:
         )
     parsed = []
     for i, (half, rounding, t, c) in enumerate(items):
-        t = np.atleast_1d(np.asarray(t, np.float64))
-        c = np.asarray(c, np.float64).reshape(-1, 2) if np.size(c) else c
-        if t.ndim != 1 or np.shape(c) != (len(t), 2) or len(t) == 0:
+        try:
+            t = np.atleast_1d(np.asarray(t, np.float64))
+            c = np.asarray(c, np.float64)
+            half = np.asarray(half, np.float64)
+            rounding = np.asarray(rounding, np.float64)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"obstacle {i}: not numbers ({e})") from None
+        if t.ndim != 1 or c.shape != (len(t), 2) or len(t) == 0:
             raise ValueError(
-                f"obstacle {i}: times {np.shape(t)} and centres "
-                f"{np.shape(c)} must be [K] and [K, 2] with K >= 1"
+                f"obstacle {i}: times {t.shape} and centres {c.shape} must "
+                "be [K] and [K, 2] with K >= 1"
             )
-        if half.shape != (2,) or np.any(half < 0) or rounding < 0:
+        if half.shape != (2,) or rounding.shape != ():
+            size = rounding if i < len(discs) else half
+            raise ValueError(
+                f"obstacle {i}: a disc's radius must be one number and a "
+                f"box's half sizes two, got shape {size.shape}"
+            )
+        rounding = float(rounding)
+        if np.any(half < 0) or rounding < 0:
             raise ValueError(f"obstacle {i}: sizes must be >= 0")
         values = np.concatenate([t, c.ravel(), half, [rounding]])
         if not np.all(np.isfinite(values)):
@@ -263,6 +276,11 @@ def timed_map(
         raise ValueError("frames must share one resolution and origin")
     if obstacles is None:
         obstacles = moving_obstacles()
+    if not isinstance(obstacles, MovingObstacles):
+        raise ValueError(
+            "obstacles must be MovingObstacles (`moving_obstacles`), got "
+            f"{type(obstacles).__name__}"
+        )
     return TimedMap(
         frames=grid,
         times=jnp.asarray(times, jnp.float32),
@@ -663,6 +681,8 @@ def check_timed(
       `radius` of an obstacle at the moment it passes (nor for one whose
       times decrease, are not finite or lie beyond +-`MAX_TIME_S`).
     """
+    waypoints = jnp.asarray(waypoints)
+    times = jnp.asarray(times)
     _check_waypoints(waypoints)
     m = waypoints.shape[0]
     if times.shape != (m,):

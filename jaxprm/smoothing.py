@@ -150,6 +150,18 @@ def _check_waypoints(waypoints: jax.Array) -> None:
         )
 
 
+def _check_single_map(grid_map) -> None:
+    if not isinstance(grid_map, GridMap):
+        raise ValueError(
+            f"grid_map must be a GridMap, got {type(grid_map).__name__}"
+        )
+    if grid_map.batch_shape:
+        raise ValueError(
+            f"grid_map must be a single map, got batch shape "
+            f"{grid_map.batch_shape} (vmap over the maps instead)"
+        )
+
+
 def _corner_table(grid_map: GridMap, dtype) -> jax.Array:
     """The four bilinear corner values of every cell, [H * W, 4].
 
@@ -267,6 +279,7 @@ def trajectory_cost(
       6.0
     """
     _check_waypoints(waypoints)
+    _check_single_map(grid_map)
     dtype = jnp.result_type(waypoints, grid_map.sdf, jnp.float32)
     q = jnp.asarray(waypoints, dtype)
     return _cost(
@@ -378,6 +391,7 @@ def smooth_path(
       True
     """
     _check_waypoints(waypoints)
+    _check_single_map(grid_map)
     if steps < 0:
         raise ValueError(f"steps={steps} must be >= 0")
     dtype = jnp.result_type(waypoints, grid_map.sdf, jnp.float32)

@@ -285,6 +285,18 @@ def test_bad_input_raises():
         moving_obstacles(discs=[(1.0, [0.0, 1.0], [[0, 0]])])
     with pytest.raises(ValueError, match="sizes must be >= 0"):
         moving_obstacles(boxes=[((-1.0, 1.0), [0.0], [[0, 0]])])
+    with pytest.raises(ValueError, match="half sizes two, got shape \\(3,\\)"):
+        moving_obstacles(boxes=[((1.0, 1.0, 1.0), [0.0], [[0, 0]])])
+    with pytest.raises(ValueError, match="radius must be one number"):
+        moving_obstacles(discs=[([1.0, 2.0], [0.0], [[0, 0]])])
+    with pytest.raises(ValueError, match=r"centres \(1, 3\) must be"):
+        moving_obstacles(discs=[(1.0, [0.0], [[0, 0, 0]])])
+    with pytest.raises(ValueError, match="obstacles must be MovingObstacles"):
+        timed_map(grid, None, [DISC])
+    with pytest.raises(ValueError, match="grid_map must be a single map"):
+        trajectory_cost(
+            jnp.zeros((3, 2)), jax.tree.map(lambda x: x[None], grid)
+        )
     tm = timed_map(grid)
     q = jnp.zeros((4, 2))
     with pytest.raises(ValueError, match="times has shape"):
