@@ -46,6 +46,19 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def import_base(commit: str, into: Path):
     """The package at `commit`, imported as module `jaxprm_base`."""
+    known = subprocess.run(
+        [
+            "git",
+            "-C",
+            str(ROOT),
+            "rev-parse",
+            "--verify",
+            f"{commit}^{{commit}}",
+        ],
+        capture_output=True,
+    )
+    if known.returncode != 0:
+        raise SystemExit(f"ab_compare.py: error: {commit!r} is not a commit")
     archive = subprocess.run(
         ["git", "-C", str(ROOT), "archive", commit, "jaxprm"],
         check=True,

@@ -65,6 +65,10 @@ import time
 from pathlib import Path
 
 import numpy as np
+from script_support import (  # experiments/ is on the path
+    existing_file,
+    jsonable,
+)
 
 ROOT = Path(__file__).resolve().parent.parent
 HERE = Path(__file__).resolve().parent
@@ -94,17 +98,11 @@ def peak_rss_mib() -> float:
 
 
 def trimmed(values) -> tuple[float, float]:
-    """Paper protocol: mean without the max and the min, and the std.
+    """Paper protocol over the finite values (`report.trimmed_stats`): the
+    mean without the max and the min, and their std (NaN for one value)."""
+    from jaxprm.report import trimmed_stats
 
-    The standard deviation is that of the same trimmed values; with fewer
-    than 3 values nothing is trimmed.
-    """
-    v = np.sort(np.asarray([x for x in values if np.isfinite(x)], float))
-    if len(v) == 0:
-        return math.nan, math.nan
-    if len(v) >= 3:
-        v = v[1:-1]
-    return float(v.mean()), float(v.std(ddof=1)) if len(v) > 1 else 0.0
+    return trimmed_stats([x for x in values if np.isfinite(x)])
 
 
 def median(values) -> float:
@@ -938,12 +936,16 @@ def pm(pair, digits=4) -> str:
     mean, std = pair
     if not np.isfinite(mean):
         return "-"
+    if not np.isfinite(std):
+        return f"{mean:.{digits}g}"
     return f"{mean:.{digits}g} ± {std:.2g}"
 
 
 def write_outputs(report: dict, out_dir: Path, log) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "bench.json").write_text(json.dumps(report, indent=1))
+    (out_dir / "bench.json").write_text(
+        json.dumps(jsonable(report), indent=1, allow_nan=False)
+    )
     rows = report["rows"]
     keys = []
     for r in rows:
@@ -1291,7 +1293,9 @@ def main(argv=None) -> None:
         "--smoke experiments/results/quick or smoke, so that the full "
         "run's files stay)",
     )
-    parser.add_argument("--map", default="maps/warehouse.yaml")
+    parser.add_argument(
+        "--map", type=existing_file, default="maps/warehouse.yaml"
+    )
     parser.add_argument("--jax-cache", action="store_true")
     parser.add_argument("--no-ompl", action="store_true")
     parser.add_argument(

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import jax
 import jax.numpy as jnp
+from script_support import existing_file  # experiments/ is on the path
 
 from jaxprm.map_files import read_map_data
 from jaxprm.maps import signed_distance_field
@@ -29,7 +30,11 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--map", default=str(ROOT / "maps" / "warehouse.yaml"))
+    parser.add_argument(
+        "--map",
+        type=existing_file,
+        default=str(ROOT / "maps" / "warehouse.yaml"),
+    )
     parser.add_argument("--runs", type=int, default=5)
     args = parser.parse_args()
 

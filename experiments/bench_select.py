@@ -23,6 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from bench_smoothing import timed_calls  # experiments/ is on the path
+from script_support import positive_int  # experiments/ is on the path
 
 from jaxprm import roadmap
 
@@ -32,7 +33,7 @@ CASES = [(72, 21), (20, 10), (128, 21), (256, 21), (288, 20), (1000, 20)]
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--rows", type=int, default=64000)
+    parser.add_argument("--rows", type=positive_int, default=64000)
     args = parser.parse_args()
     print(
         f"{platform.processor() or platform.machine()}, "

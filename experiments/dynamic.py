@@ -58,6 +58,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 from bench import cpu_model  # noqa: E402  (experiments/ is on the path)
 from oracle import ObstacleOracle  # noqa: E402
+from script_support import positive_int  # noqa: E402
 
 MAP = ROOT / "maps/warehouse.yaml"
 OUT = ROOT / "experiments/results/dynamic"
@@ -700,12 +701,22 @@ def write_tables(bench_rows, rows, robots, steps, dt, args):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--robots", type=int, default=8)
-    parser.add_argument("--steps", type=int, default=24)
+    parser.add_argument(
+        "--robots",
+        type=positive_int,
+        default=8,
+        help=f"robots in the scenario, at most {len(PAIRS)} (its start-goal "
+        "pairs)",
+    )
+    parser.add_argument("--steps", type=positive_int, default=24)
     parser.add_argument("--dt", type=float, default=10.0)
-    parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--repeats", type=positive_int, default=7)
     parser.add_argument("--quick", action="store_true")
     args = parser.parse_args()
+    if args.robots > len(PAIRS):
+        parser.error(f"--robots {args.robots}: the scenario has {len(PAIRS)}")
+    if not (math.isfinite(args.dt) and args.dt > 0):
+        parser.error(f"--dt {args.dt} must be > 0")
     if args.quick:
         args.robots, args.steps, args.repeats = 4, 10, 9
     grid_map = jaxprm.load_map(MAP)

@@ -59,6 +59,7 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
+from script_support import existing_file  # experiments/ is on the path
 
 # Slack (cells) added to the radius when placing polygon vertices, so that
 # vertices and tangent segments are certified with room to spare.
@@ -528,7 +529,9 @@ def main() -> None:
     from jaxprm.map_files import read_map_data, reference_problem
 
     parser = argparse.ArgumentParser(description=main.__doc__)
-    parser.add_argument("--map", default=str(root / "maps/warehouse.yaml"))
+    parser.add_argument(
+        "--map", type=existing_file, default=str(root / "maps/warehouse.yaml")
+    )
     parser.add_argument("--radius", type=float, default=0.5)
     parser.add_argument("--arc-nodes", type=int, default=4)
     args = parser.parse_args()

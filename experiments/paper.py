@@ -25,7 +25,7 @@ Usage (from the repository root)::
 
     python experiments/paper.py                  # the full experiment
     python experiments/paper.py --nodes 100 --seeds 2 --k 5 \\
-        --out experiments/results/paper-smoke   # a quick check
+        --out experiments/results/smoke/paper   # a quick check
 """
 
 from __future__ import annotations

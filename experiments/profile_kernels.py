@@ -33,6 +33,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from script_support import positive_int  # experiments/ is on the path
+
 HERE = Path(__file__).resolve().parent
 _SECTIONS = ("FileNames", "FunctionNames", "FileLocations", "StackFrames")
 _CONTAINERS = ("while", "conditional", "call", "$", "Thunk", "end:")
@@ -100,8 +102,10 @@ def kernel_times(trace_dir: Path) -> list[tuple[str, float]]:
 def add_problem_options(parser: argparse.ArgumentParser) -> None:
     """The options that choose the profiled call (see `reference_run`)."""
     parser.add_argument("--replan", action="store_true")
-    parser.add_argument("--batch", type=int, default=64)
-    parser.add_argument("--smoothing", default="none")
+    parser.add_argument("--batch", type=positive_int, default=64)
+    parser.add_argument(
+        "--smoothing", choices=("gradient", "bspline", "none"), default="none"
+    )
     parser.add_argument(
         "--fast-compile",
         action="store_true",

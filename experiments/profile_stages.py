@@ -25,6 +25,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+from script_support import positive_int  # experiments/ is on the path
 
 import jaxprm
 from jaxprm import planner, roadmap, search
@@ -54,8 +55,8 @@ def timed(fn, args, repeats):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--batch", type=int, default=16)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--batch", type=positive_int, default=16)
+    parser.add_argument("--repeats", type=positive_int, default=3)
     parser.add_argument("--nodes", type=int, default=1000)
     parser.add_argument("--k", type=int, default=10)
     parser.add_argument(

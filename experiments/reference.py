@@ -27,6 +27,7 @@ import numpy as np
 import optax
 from geodesic import cached_geodesic, geodesic_length
 from scipy.spatial.distance import directed_hausdorff
+from script_support import positive_int  # experiments/ is on the path
 
 from jaxprm import (
     PlannerConfig,
@@ -155,7 +156,7 @@ def seeds_parser(description: str) -> argparse.ArgumentParser:
     """Command-line options of a reference-problem experiment: --seeds
     (12) and --out (experiments/results)."""
     parser = argparse.ArgumentParser(description=description)
-    parser.add_argument("--seeds", type=int, default=12)
+    parser.add_argument("--seeds", type=positive_int, default=12)
     parser.add_argument("--out", default=str(ROOT / "experiments/results"))
     return parser
 

@@ -11,7 +11,8 @@ bit). Writes `experiments/results/scaling_out.md`.
 Usage (from the repository root)::
 
     python experiments/scaling_out.py            # N=1000, 64 seeds
-    python experiments/scaling_out.py --seeds 8 --nodes 300   # quick
+    python experiments/scaling_out.py --seeds 8 --nodes 300 \\
+        --out experiments/results/quick   # a quick check
 """
 
 from __future__ import annotations
@@ -104,7 +105,8 @@ def main(argv=None) -> int:
     for devices in args.devices:
         out = work / f"devices-{devices}-{time.time_ns()}"
         t0 = time.perf_counter()
-        subprocess.run(_sweep_cmd(args, out), env=_env(devices), check=True)
+        if subprocess.run(_sweep_cmd(args, out), env=_env(devices)).returncode:
+            raise SystemExit(f"the sweep on {devices} device(s) failed")
         wall = time.perf_counter() - t0
         rows = _rows(out / "results.csv")
         reference = reference or rows

@@ -35,7 +35,8 @@ One command runs everything and writes experiments/results/smoothing/::
    tuning.png.
 
 Every hot part is `jax.jit` of `jax.vmap` over paths (and weights); no
-Python loop runs over paths. `--quick` shrinks seeds and steps for a check.
+Python loop runs over paths. `--quick` shrinks seeds and steps for a check
+and writes to experiments/results/quick/smoothing/ (not kept in git).
 """
 
 from __future__ import annotations
@@ -55,6 +56,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
+from script_support import jsonable, positive_int  # experiments/ is on the path
 
 import jaxprm
 from jaxprm.collision import certify_segments
@@ -75,6 +77,7 @@ from jaxprm.smoothing import (
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT_DIR = ROOT / "experiments" / "results" / "smoothing"
+QUICK_DIR = ROOT / "experiments" / "results" / "quick" / "smoothing"
 METHODS = ("shortcut", "bspline", "gradient")
 BSPLINE_ROUNDS = jaxprm.PlannerConfig().bspline_rounds
 PLAN_KEYS = (
@@ -1453,30 +1456,21 @@ def _target_notes(summary, tune):
     return lines
 
 
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
-
-
 def main(argv=None) -> None:
     """Runs the experiment and writes experiments/results/smoothing/."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--seeds", type=int, default=64)
+    parser.add_argument("--seeds", type=positive_int, default=64)
     parser.add_argument(
         "--quick",
         action="store_true",
         help="few seeds and steps: a check, not a result",
     )
-    parser.add_argument("--out", default=str(OUT_DIR))
+    parser.add_argument(
+        "--out",
+        default=None,
+        help=f"default {OUT_DIR.relative_to(ROOT)}, with --quick "
+        f"{QUICK_DIR.relative_to(ROOT)} (not a result to keep)",
+    )
     parser.add_argument(
         "--plans-cache",
         default=None,
@@ -1499,7 +1493,7 @@ def main(argv=None) -> None:
         args.train = 3
         args.tune_steps = 30
         args.outer_steps = 3
-    out_dir = Path(args.out)
+    out_dir = Path(args.out or (QUICK_DIR if args.quick else OUT_DIR))
     out_dir.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     machine = (
@@ -1583,7 +1577,7 @@ def main(argv=None) -> None:
         tuning=tune,
     )
     (out_dir / "results.json").write_text(
-        json.dumps(_jsonable(results), indent=1)
+        json.dumps(jsonable(results), indent=1)
     )
     print(f"wrote {out_dir} in {total:.0f} s", flush=True)
 

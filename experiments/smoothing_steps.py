@@ -30,6 +30,7 @@ import numpy as np
 import optax
 from bench import cpu_model
 from reference import GEODESIC, load_reference
+from script_support import positive_int  # experiments/ is on the path
 
 from jaxprm import PlannerConfig, plan_batch
 from jaxprm.report import trimmed_stats
@@ -79,15 +80,15 @@ def quality(result) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
-        "--steps", type=int, nargs="+", default=[25, 50, 100, 200]
+        "--steps", type=positive_int, nargs="+", default=[25, 50, 100, 200]
     )
     parser.add_argument(
         "--rates", type=float, nargs="+", default=[0.1, 0.2, 0.3]
     )
     parser.add_argument(
-        "--rounds", type=int, nargs="+", default=[4, 8, 16, 32, 64]
+        "--rounds", type=positive_int, nargs="+", default=[4, 8, 16, 32, 64]
     )
-    parser.add_argument("--calls", type=int, default=5)
+    parser.add_argument("--calls", type=positive_int, default=5)
     parser.add_argument(
         "--out", type=Path, default=ROOT / "experiments/results"
     )
