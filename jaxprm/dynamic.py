@@ -39,6 +39,7 @@ reads the time-indexed field at each waypoint's time.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -538,7 +539,9 @@ def time_trajectory(waypoints: jax.Array, count, speed, t0=0.0) -> jax.Array:
     Args:
       waypoints: [M, 2] world metres; entries >= count are padding.
       count: [] int32 valid entries.
-      speed: [] metres per second, > 0.
+      speed: [] metres per second, > 0 (a Python or numpy number is
+        checked: ValueError otherwise; a traced one that is not gives
+        times that `check_timed` never certifies).
       t0: [] start time, seconds from the start of the scenario (times
         are float32; `check_timed` certifies none beyond +-`MAX_TIME_S`).
 
@@ -546,6 +549,10 @@ def time_trajectory(waypoints: jax.Array, count, speed, t0=0.0) -> jax.Array:
       [M] float32 seconds: t0 + arc length / speed; padding gets the time
       of the last valid waypoint.
     """
+    if isinstance(speed, int | float | np.number) and not (
+        math.isfinite(speed) and speed > 0
+    ):
+        raise ValueError(f"speed={speed!r} must be finite and > 0")
     m = waypoints.shape[0]
     count = jnp.clip(jnp.asarray(count, jnp.int32), 1, m)
     idx = jnp.arange(m)

@@ -291,6 +291,9 @@ def test_bad_input_raises():
         moving_obstacles(discs=[([1.0, 2.0], [0.0], [[0, 0]])])
     with pytest.raises(ValueError, match=r"centres \(1, 3\) must be"):
         moving_obstacles(discs=[(1.0, [0.0], [[0, 0, 0]])])
+    for speed in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="must be finite and > 0"):
+            time_trajectory(jnp.zeros((3, 2)), 3, speed)
     with pytest.raises(ValueError, match="obstacles must be MovingObstacles"):
         timed_map(grid, None, [DISC])
     with pytest.raises(ValueError, match="grid_map must be a single map"):
