@@ -300,6 +300,23 @@ def _find_path(sources, rid: str):
     return None
 
 
+def _find_map(map_path: str, sources) -> Path:
+    """A sweep's ``map`` value as a file: from the current folder, or else
+    from the nearest folder above one of the results files `sources`."""
+    path = Path(map_path)
+    if path.is_absolute() or path.exists():
+        return path
+    for src in sources:
+        for folder in Path(src).resolve().parents:
+            if (folder / path).is_file():
+                return folder / path
+    raise FileNotFoundError(
+        f"{map_path}: map file not found, neither from the current folder "
+        "nor from a folder above the results; run the report from the folder "
+        "the sweep ran from"
+    )
+
+
 def make_figures(results_csv, out_dir, maps=None) -> list[Path]:
     """Draws the paper's figures from results, one set per map.
 
@@ -319,7 +336,10 @@ def make_figures(results_csv, out_dir, maps=None) -> list[Path]:
       results_csv: a results file or a list of them (merged).
       out_dir: folder for the PNG files (created).
       maps: optional mapping from a row's ``map`` value to a map file or
-        `GridMap` (default: load the ``map`` value as a path).
+        `GridMap`. Default: the ``map`` value as a path (as the sweep was
+        given it), from the current folder or else from the nearest folder
+        above a results file where it exists (the folder the sweep ran
+        from, when its output folder lay below it).
 
     Returns:
       The files written.
@@ -351,7 +371,9 @@ def make_figures(results_csv, out_dir, maps=None) -> list[Path]:
 
     for (map_path,), map_rows in _group(rows, ["map"]).items():
         stem = _stem(map_path)
-        gm = maps.get(map_path, map_path)
+        gm = maps.get(map_path)
+        if gm is None:
+            gm = _find_map(map_path, sources)
         if not isinstance(gm, GridMap):
             gm = load_map(gm)
         ns = sorted({int(r["n_nodes"]) for r in map_rows})
@@ -565,7 +587,9 @@ def write_report(results, out_dir=None, maps=None) -> list[Path]:
         if len(items) == 1 and Path(items[0]).is_dir():
             out_dir = Path(items[0])
         else:
-            out_dir = Path(os.path.commonpath([p.parent for p in paths]))
+            out_dir = Path(
+                os.path.commonpath([p.resolve().parent for p in paths])
+            )
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     merged = out_dir / "merged.csv" if len(paths) > 1 else None

@@ -22,7 +22,7 @@ The sum is doubled for XLA's temporaries and copies, so it errs high: it
 is a guard against configurations that cannot run (N = 10^7 nodes in a
 batch of 1024 asks for 250,000 GiB), not a precise prediction. On the
 reference problem (N = 1000, k = 10, warehouse map) it estimates about
-0.54 GiB for any batch from 32 to a few thousand problems (3.7 GiB for a
+0.56 GiB for any batch from 32 to a few thousand problems (3.9 GiB for a
 batch of 256 vmapped at once, `batch_chunk=None`). `check_plan_memory`
 compares the estimate with the available memory (the accelerator's free
 memory from `Device.memory_stats()`, else the host's MemAvailable from

@@ -1469,7 +1469,8 @@ def add_report_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--out",
         metavar="DIR",
-        help="output folder (default: the first results file's folder)",
+        help="output folder (default: the sweep folder given, or the "
+        "folder that holds all the results files)",
     )
 
 

@@ -209,6 +209,39 @@ def test_merge_and_report(full_run, tmp_path):
     assert all(p.stat().st_size > 0 for p in written)
 
 
+def test_report_finds_relative_maps_and_mixed_paths(
+    work, full_run, tmp_path, monkeypatch
+):
+    # The rows of a sweep run from `work` with the map given as room.yaml.
+    header, rows = sweep.read_results(full_run)
+    for r in rows:
+        r["map"] = "room.yaml"
+        r[sweep.KEY_COLUMN] = sweep.row_id(r)
+    rel = work / "relative" / "out"
+    rel.mkdir(parents=True, exist_ok=True)
+    sweep.write_results(rel / sweep.RESULTS_NAME, header, rows)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    written = report.write_report(rel / sweep.RESULTS_NAME, tmp_path / "r")
+    assert "length_vs_nodes_room.png" in {p.name for p in written}
+    # Results with no folder above them that holds the map.
+    lonely = tmp_path / "lonely" / sweep.RESULTS_NAME
+    lonely.parent.mkdir()
+    shutil.copyfile(rel / sweep.RESULTS_NAME, lonely)
+    with pytest.raises(FileNotFoundError, match="room.yaml: map file not"):
+        report.write_report(lonely, tmp_path / "r2")
+    # One file relative, one absolute: the folder that holds both.
+    monkeypatch.chdir(work)
+    other = work / "relative" / "copy"
+    other.mkdir(exist_ok=True)
+    shutil.copyfile(rel / sweep.RESULTS_NAME, other / sweep.RESULTS_NAME)
+    written = report.write_report(
+        [Path("relative/out/results.csv"), other / sweep.RESULTS_NAME]
+    )
+    assert written[0] == (work / "relative" / "table.md").resolve()
+
+
 def test_scenario_sweep_reports_optimal_ratio(work, full_run, tmp_path):
     # Same map shape and configuration as full_run: the cache serves it.
     save_movingai_map(_occupancy(), tmp_path / "room.map")
