@@ -33,6 +33,10 @@ from matplotlib.figure import Figure
 
 from .maps import GridMap
 
+# Tallest figure the renderers draw, inches (a 30000 x 1 map would otherwise
+# ask for millions of pixels); the map is then drawn narrower.
+MAX_FIGURE_INCHES = 40.0
+
 
 def map_extent(grid_map: GridMap) -> tuple[float, float, float, float]:
     """(left, right, bottom, top) of a map in world metres, for imshow."""
@@ -81,7 +85,8 @@ def plot_map(ax, grid_map: GridMap, *, show_sdf: bool = False):
             interpolation="nearest",
         )
         ax.figure.colorbar(image, ax=ax, label="signed distance (m)")
-        if occ.any() and not occ.all():
+        # contour needs a grid of at least 2 x 2 cells.
+        if occ.any() and not occ.all() and min(occ.shape) >= 2:
             ax.contour(
                 occ.astype(float),
                 levels=[0.5],
@@ -208,7 +213,8 @@ def render_map_png(grid_map: GridMap, path, title: str | None = None):
     h, w = grid_map.shape
     aspect = h / max(w, 1)
     fig = Figure(
-        figsize=(12.0, max(3.0, 5.5 * aspect + 1.0)), layout="constrained"
+        figsize=(12.0, min(max(3.0, 5.5 * aspect + 1.0), MAX_FIGURE_INCHES)),
+        layout="constrained",
     )
     FigureCanvasAgg(fig)
     ax_occ, ax_sdf = fig.subplots(1, 2)
@@ -241,7 +247,8 @@ def render_plan_png(
     """
     _single(grid_map)
     h, w = grid_map.shape
-    fig = Figure(figsize=(11.0, max(3.0, 11.0 * h / max(w, 1))))
+    height = min(max(3.0, 11.0 * h / max(w, 1)), MAX_FIGURE_INCHES)
+    fig = Figure(figsize=(11.0, height))
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
     plot_map(ax, grid_map)

@@ -774,7 +774,9 @@ def _problems(spec: SweepSpec, maps: dict) -> dict[str, list[_Problem]]:
         counts: dict[str, int] = {}
         for sc in load_scenarios(spec.scen):
             if spec.maps:
-                m = by_base.get(os.path.basename(sc.map_name))
+                # MovingAI files written on Windows name maps `a\b.map`.
+                base = os.path.basename(sc.map_name.replace("\\", "/"))
+                m = by_base.get(base)
                 if m is None:
                     continue
             else:

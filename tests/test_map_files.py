@@ -364,6 +364,36 @@ def test_render_map_png(tmp_path):
         assert im.size[0] > 100
 
 
+def test_render_single_row_and_very_tall_maps(tmp_path):
+    from jaxprm.plot import MAX_FIGURE_INCHES, render_map_png, render_plan_png
+
+    row = np.zeros((1, 20), bool)
+    row[0, 5] = True  # a one-row map with both kinds of cell
+    tall = np.zeros((3000, 3), bool)
+    tall[1000, 1] = True
+    for name, occ in (("row", row), ("tall", tall)):
+        m = GridMap.from_occupancy(occ)
+        out = render_map_png(m, tmp_path / f"{name}.png")
+        with Image.open(out) as im:
+            assert 0 < im.size[1] <= MAX_FIGURE_INCHES * 110
+
+    class NoPath:  # a failed plan: no roadmap, no waypoints
+        def raw_waypoints(self):
+            return np.zeros((0, 2))
+
+        waypoints = raw_waypoints
+
+    out = render_plan_png(
+        GridMap.from_occupancy(tall),
+        NoPath(),
+        (1.5, 10.0),
+        (1.5, 2990.0),
+        tmp_path / "p.png",
+    )
+    with Image.open(out) as im:
+        assert 0 < im.size[1] <= MAX_FIGURE_INCHES * 110
+
+
 # --------------------------------------------------------------------------
 # Bad input.
 

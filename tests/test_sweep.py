@@ -275,6 +275,20 @@ def test_scenario_sweep_reports_optimal_ratio(work, full_run, tmp_path):
     assert "length / optimal" in report.summary_table(rows)
 
 
+def test_scenario_map_names_with_backslashes_match_the_given_map(tmp_path):
+    # MovingAI files written on Windows name their maps `folder\room.map`.
+    save_movingai_map(_occupancy(), tmp_path / "room.map")
+    scen = tmp_path / "win.scen"
+    scen.write_text("version 1\n0\tsub\\room.map\t32\t24\t3\t20\t28\t3\t31\n")
+    spec = sweep.SweepSpec(
+        maps=[str(tmp_path / "room.map")], scen=str(scen), out=str(tmp_path)
+    )
+    problems = sweep._problems(spec, {})
+    assert [p.label for p in problems[str(tmp_path / "room.map")]] == [
+        "scen:win.scen:2"
+    ]
+
+
 def test_trimmed_stats_and_table_by_hand():
     assert report.trimmed_stats([3.0, 1.0, 2.0, 10.0]) == (
         2.5,
