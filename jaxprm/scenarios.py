@@ -88,10 +88,12 @@ def load_scenarios(path) -> list[Scenario]:
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such scenario file")
     try:
-        text = path.read_bytes().decode("utf-8")
+        text = path.read_bytes().decode("utf-8-sig")  # a BOM is dropped
     except UnicodeDecodeError as e:
         raise ValueError(f"{path}: scenario file is not text ({e})") from None
-    lines = text.splitlines()
+    # Lines end at \n (or \r\n) only, so line numbers are the file's.
+    lines = text.split("\n")
+    lines = [s[:-1] if s.endswith("\r") else s for s in lines]
     first = next((i for i, s in enumerate(lines) if s.strip()), None)
     if first is None:
         raise ValueError(f"{path}: empty scenario file")
@@ -145,7 +147,7 @@ def _parse_line(path: Path, number: int, text: str) -> Scenario:
     for name, value in zip(names, fields[:8], strict=True):
         if name is None:
             continue
-        if not value.isdigit():
+        if not (value.isascii() and value.isdigit()):
             raise ValueError(
                 f"{where}: {name} must be a non-negative integer, got {value!r}"
             )

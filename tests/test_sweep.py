@@ -387,6 +387,7 @@ def test_scenarios_parse_and_convert(tmp_path):
         "0\troom.map\t32\t24\t3\t2x\t28\t3\t1\n": "start y must be",
         "0\troom.map\t32\t24\t32\t20\t28\t3\t1\n": "outside the 32 x 24",
         "0\troom.map\t32\t24\t3\t20\t28\t3\tnan\n": "optimal length",
+        "0\troom.map\t32\t24\t\u0663\t20\t28\t3\t1\n": "start x must be",
     }
     for line, problem in bad_lines.items():
         path.write_text(
@@ -396,6 +397,14 @@ def test_scenarios_parse_and_convert(tmp_path):
             ValueError, match=re.escape(f"{path}:3") + ".*" + problem
         ):
             load_scenarios(path)
+    # A byte-order mark, CRLF, and a form feed inside a line (not a line
+    # break: the numbers are the file's lines).
+    path.write_bytes(
+        "\ufeffversion 1\r\n0\troom.map\t32\t24\t1\t1\t2\t2\t1\r\n"
+        "0\troom.map\t32\t24\t1\t1\f2\t2\t1\n".encode()
+    )
+    with pytest.raises(ValueError, match=re.escape(f"{path}:3") + ".*9 fields"):
+        load_scenarios(path)
     path.write_text("0\troom.map\t32\t24\t1\t1\t2\t2\t1\n")
     with pytest.raises(ValueError, match=re.escape(f"{path}:1") + ".*version"):
         load_scenarios(path)
