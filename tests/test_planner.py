@@ -420,6 +420,18 @@ def test_bad_config_raises(kwargs, message):
         PlannerConfig(**kwargs)
 
 
+def test_numpy_scalars_in_a_config_are_python_ones():
+    config = PlannerConfig(
+        edge_buffer=np.float32(0.5), keep_roadmap=np.bool_(True)
+    )
+    plain = PlannerConfig(edge_buffer=0.5, keep_roadmap=True)
+    assert config == plain and hash(config) == hash(plain)
+    assert type(config.edge_buffer) is float
+    assert type(config.keep_roadmap) is bool
+    with pytest.raises(ValueError, match="edge_buffer=True must be a number"):
+        PlannerConfig(edge_buffer=True)
+
+
 def test_batch_shape_errors(room):
     grid_map, _ = room
     keys = jax.random.split(jax.random.key(0), 2)
