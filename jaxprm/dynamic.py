@@ -73,10 +73,11 @@ MAX_TIME_S = 2.0**14
 
 def _check_times(name: str, times) -> None:
     """Raises ValueError for times beyond +-MAX_TIME_S (host side)."""
-    big = np.abs(np.asarray(times, np.float64)) > MAX_TIME_S
+    times = np.asarray(times, np.float64)
+    big = np.abs(times) > MAX_TIME_S
     if np.any(big):
         raise ValueError(
-            f"{name} {np.asarray(times, np.float64)[big][0]:g} s is beyond "
+            f"{name} {times[big][0]:g} s is beyond "
             f"+-{MAX_TIME_S:g} s: times are float32 seconds, so give them "
             "from the start of the scenario"
         )

@@ -1487,9 +1487,8 @@ def _with_keep_roadmap(config: PlannerConfig, keep_roadmap) -> PlannerConfig:
     """`config` with `keep_roadmap` set where it is given (True or False)."""
     if keep_roadmap is None:
         return config
-    if not isinstance(keep_roadmap, bool | np.bool_):
-        raise ValueError(f"keep_roadmap={keep_roadmap!r} must be True or False")
-    return dataclasses.replace(config, keep_roadmap=bool(keep_roadmap))
+    # The config's own check rejects a value that is not a bool.
+    return dataclasses.replace(config, keep_roadmap=keep_roadmap)
 
 
 def _run_batch(keys, grid_map, starts, goals, params, config, map_axis, mesh):
