@@ -1075,10 +1075,11 @@ def render_markdown(report: dict) -> str:
     lines += ["", *report.get("baseline_notes", [])]
     lines += [
         "",
-        f"## Path quality ({SEEDS} seeds, paper protocol: mean without the "
-        "largest and smallest value ± std; lengths / L*)",
+        f"## Path quality (the first {SEEDS} seeds of each system, or as many "
+        "as it planned; paper protocol: mean without the largest and "
+        "smallest value ± std; lengths / L*)",
         "",
-        "| system | plans | success (all) | success (12 seeds) | length / L* "
+        f"| system | plans | success (all) | success (first {SEEDS}) | length / L* "
         "| median length / L* (all) | best / L* | raw length / L* "
         "| smoothness (deg/m) | explored nodes | sweeps | certified |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
@@ -1861,7 +1862,7 @@ def build_targets(
         if q["system"].startswith("jaxprm astar-prm"):
             out.append(
                 (
-                    "success, 12 seeds",
+                    f"success, first {SEEDS} seeds",
                     "100%",
                     f"{q['success_first12']} ({q['system']})",
                 )

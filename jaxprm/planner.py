@@ -1296,8 +1296,11 @@ def prepare_batch(
     score_weight=0.5,
     cell_size=None,
     smoothing_weights=None,
+    mesh=None,
 ):
     """Validates a batch on the host and builds the traced inputs.
+
+    `mesh` (as `plan_batch` takes it) sets the memory the guard counts.
 
     Returns:
       (keys, grid_map, map_axis, starts, goals, PlanParams, views) where
@@ -1375,7 +1378,7 @@ def prepare_batch(
         arr = _param_array(f"smoothing_weights.{name}", value, batch, float)
         _check_range(f"smoothing_weights.{name}", arr, lo=0.0)
         weights.append(np.asarray(arr, np.float32))
-    resources.check_batch_memory(config, batch, grid_map)
+    resources.check_batch_memory(config, batch, grid_map, mesh)
     # numpy arrays, not jax ones: an eager conversion per parameter would
     # cost more host time than the jitted call's own transfer.
     params = PlanParams(
@@ -1479,6 +1482,7 @@ def plan_batch(
         score_weight=score_weight,
         cell_size=cell_size,
         smoothing_weights=smoothing_weights,
+        mesh=mesh,
     )
     return _run_batch(keys, grid_map, s, g, params, config, map_axis, mesh)
 

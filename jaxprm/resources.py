@@ -226,15 +226,31 @@ def check_plan_memory(
     return estimate
 
 
-def check_batch_memory(config, batch: int, grid_map) -> int:
+def check_batch_memory(config, batch: int, grid_map, mesh=None) -> int:
     """`check_plan_memory` for a batch on a shared or stacked `GridMap`.
+
+    Args:
+      config: a `PlannerConfig`.
+      batch: B, the number of problems.
+      grid_map: one map (shared) or a stacked batch of B maps.
+      mesh: where the batch runs, as `plan_batch` takes it (None: every
+        device of this process). Host CPU devices share the host's memory,
+        so this process's devices of the mesh count together, each with
+        its share of the batch; an accelerator holds its own share alone.
 
     Raises:
       ResourceError: with the estimate and the available memory.
     """
+    mesh = sharding.as_mesh(mesh)
+    share = -(-batch // mesh.size)
+    local = sum(
+        d.process_index == jax.process_index() for d in mesh.devices.flat
+    )
+    devices = local if jax.default_backend() == "cpu" else 1
+    held = min(batch, share * devices)
     n_maps = math.prod(grid_map.batch_shape)  # 1 for a shared map
-    # Host CPU devices (the default mesh takes them all) share the memory.
-    devices = len(jax.local_devices()) if jax.default_backend() == "cpu" else 1
+    if n_maps > 1:
+        n_maps = min(n_maps, held)  # stacked maps are split with the batch
     return check_plan_memory(
-        config, batch, grid_map.shape, n_maps, devices=min(devices, batch)
+        config, held, grid_map.shape, n_maps, devices=min(devices, held)
     )

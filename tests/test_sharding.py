@@ -29,13 +29,17 @@ ROOT = Path(__file__).resolve().parents[1]
 # one-device plans of the replicated map take it as a list of 7 copies, so
 # both one-device chunked runs share a compile: 4 compiles in all. Every
 # run compiles with FAST_COMPILE (less compile time), and the script checks
-# that the options reach the sharded program's jax.jit.
+# that the options reach the sharded program's jax.jit. "memory": the
+# memory guard's estimate for meshes of 4, 2 and 1 devices.
 SHARDED_SCRIPT = textwrap.dedent(
     """
     import dataclasses, json
     import jax, numpy as np
     from helpers import seven_problems
-    from jaxprm import FAST_COMPILE, PlannerConfig, plan_batch, xla_options
+    from jaxprm import (
+        FAST_COMPILE, PlannerConfig, plan_batch, resources, stack_maps,
+        xla_options,
+    )
 
     assert len(jax.devices()) == 4, jax.devices()
     jit_options, options_seen = xla_options.jit_options, []
@@ -105,8 +109,24 @@ SHARDED_SCRIPT = textwrap.dedent(
         assert whole.success.sum() >= 4, whole.success
         same(whole, singles[1])
 
+    def memory():
+        # 8 problems in chunks of 2: on 4 host devices 8 live at once, on
+        # 2 devices 4, on one 2; a stacked map is split with the batch.
+        stacked = stack_maps([one_map] * 8)
+        for mesh, devices in ((None, 4), (jax.devices()[:2], 2),
+                              (one_device, 1)):
+            for maps, n_maps in ((one_map, 1), (stacked, 8)):
+                got = resources.check_batch_memory(cfg, 8, maps, mesh)
+                want = resources.estimate_plan_bytes(
+                    cfg, 8, one_map.shape, n_maps, devices)
+                assert got == want, (mesh, n_maps, got, want)
+        on_all = resources.check_batch_memory(cfg, 8, one_map)
+        on_one = resources.check_batch_memory(cfg, 8, one_map, one_device)
+        assert on_all > on_one, (on_all, on_one)
+
     check("sharded", sharded)
     check("chunked", one_vmap)
+    check("memory", memory)
     print(json.dumps(verdicts))
     """
 )
@@ -148,6 +168,12 @@ def test_chunked_batch_equals_one_vmap(sharded_verdicts):
     # 7 problems, one map each, 2 at a time: 4 chunks of 2 (one padding
     # problem), every result field (the kept roadmap too) bit for bit.
     assert sharded_verdicts["chunked"] == "identical"
+
+
+def test_memory_guard_counts_the_mesh_devices(sharded_verdicts):
+    # The guard counts the devices of the mesh the batch runs on, each
+    # with its share: a one-device mesh is not charged for four.
+    assert sharded_verdicts["memory"] == "identical"
 
 
 def test_padding_repeats_the_last_problem_and_is_dropped():
