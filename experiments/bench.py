@@ -1079,7 +1079,8 @@ def render_markdown(report: dict) -> str:
         "as it planned; paper protocol: mean without the largest and "
         "smallest value ± std; lengths / L*)",
         "",
-        f"| system | plans | success (all) | success (first {SEEDS}) | length / L* "
+        "| system | plans | success (all) "
+        f"| success (first {SEEDS}) | length / L* "
         "| median length / L* (all) | best / L* | raw length / L* "
         "| smoothness (deg/m) | explored nodes | sweeps | certified |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
