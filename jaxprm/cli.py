@@ -66,6 +66,16 @@ def _endpoints(args, grid_map, map_path):
     return points
 
 
+def _output_folder(path) -> Path:
+    """`path` as a Path, raising at once (before any planning) where it
+    cannot become a folder: it, or its nearest existing parent, is a file."""
+    out = Path(path)
+    existing = next(p for p in (out, *out.parents) if p.exists())
+    if not existing.is_dir():
+        raise CliError(f"--out {out}: {existing} exists and is not a folder")
+    return out
+
+
 def _to_jsonable(x):
     arr = np.asarray(x)
     if arr.dtype == bool:
@@ -170,6 +180,7 @@ def cmd_plan(args) -> int:
     config, options = _plan_config(args)
     grid_map = map_files.load_map(map_path)
     start, goal = _endpoints(args, grid_map, map_path)
+    out = _output_folder(args.out)
     key = jax.random.key(args.seed)
     t0 = time.perf_counter()
     result = plan(grid_map, start, goal, key, config, radius=args.radius)
@@ -180,7 +191,6 @@ def cmd_plan(args) -> int:
     jax.block_until_ready(result)
     run_s = time.perf_counter() - t0
 
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     waypoints = result.waypoints()
     metrics = {
@@ -240,7 +250,7 @@ def cmd_render(args) -> int:
 
     map_path = Path(args.map) if args.map else _default_map()
     grid_map = map_files.load_map(map_path)
-    out = Path(args.out)
+    out = _output_folder(args.out)
     out.mkdir(parents=True, exist_ok=True)
     plot.render_map_png(grid_map, out / "map.png", title=map_path.name)
     print(f"wrote {out / 'map.png'}")

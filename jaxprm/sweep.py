@@ -1433,7 +1433,7 @@ def _sweep_handler(args: argparse.Namespace) -> int:
             process_index=index,
             process_count=count,
         )
-    except (ValueError, FileNotFoundError) as e:
+    except (ValueError, OSError, MemoryError) as e:
         print(f"jaxprm: error: {_one_line(e)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
@@ -1451,7 +1451,7 @@ def _report_handler(args: argparse.Namespace) -> int:
 
     try:
         written = report.write_report(args.results, args.out)
-    except (ValueError, FileNotFoundError) as e:
+    except (ValueError, OSError, MemoryError) as e:
         print(f"jaxprm: error: {_one_line(e)}", file=sys.stderr)
         return 2
     for p in written:
@@ -1482,7 +1482,8 @@ def add_cli(subparsers) -> dict[str, argparse.ArgumentParser]:
     Each parser gets ``func`` (and the same as ``handler``) as its default:
     ``args.func(args)`` runs the command and returns its exit code (0, or 2
     after printing one line ``jaxprm: error: ...`` to stderr for a
-    ValueError/FileNotFoundError).
+    ValueError, an OSError (a missing file, a folder that cannot be
+    written) or a MemoryError).
 
     Args:
       subparsers: the object `argparse.ArgumentParser.add_subparsers`

@@ -157,3 +157,24 @@ def test_missing_map_file(tmp_path, capsys):
     rc = main(["plan", str(tmp_path / "nope.yaml"), "--out", str(tmp_path)])
     assert rc == 2
     assert "nope.yaml" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", ["plan", "render"])
+def test_out_that_cannot_be_a_folder_fails_before_planning(
+    small_map, tmp_path, capsys, monkeypatch, command
+):
+    def no_planning(*args, **kwargs):
+        raise AssertionError("planned before checking --out")
+
+    monkeypatch.setattr("jaxprm.planner.plan", no_planning)
+    blocker = tmp_path / "taken"
+    blocker.write_text("a file, not a folder")
+    for out in (blocker, blocker / "sub"):
+        args = [command, str(small_map), "--out", str(out)]
+        if command == "plan":
+            args[2:2] = ["--start", "2", "2", "--goal", "17", "12"]
+        rc = main(args)
+        err = capsys.readouterr().err.strip().splitlines()
+        assert rc == 2 and len(err) == 1
+        assert f"{blocker} exists and is not a folder" in err[0]
+    assert blocker.read_text() == "a file, not a folder"

@@ -463,6 +463,16 @@ def test_corrupted_results_are_reported(work, full_run, tmp_path, capsys):
     assert "not a valid results file" in err
 
 
+def test_output_that_cannot_be_written_is_one_line(work, tmp_path, capsys):
+    blocker = tmp_path / "taken"
+    blocker.write_text("a file")
+    assert sweep.main(_args(work, blocker)) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("jaxprm: error: ") and err.count("\n") == 1
+    assert str(blocker) in err
+    assert blocker.read_text() == "a file"
+
+
 def test_yaml_spec_and_errors(work, tmp_path, capsys):
     good = tmp_path / "sweep.yaml"
     good.write_text(
