@@ -612,13 +612,27 @@ _RosYamlLoader.add_implicit_resolver(
 )
 
 
+def yaml_error_text(err: yaml.YAMLError) -> str:
+    """One line for a YAML error: "line L, column C: problem (context)",
+    1-based, without PyYAML's quoted excerpt of the text."""
+    problem = getattr(err, "problem", None)
+    if problem is None:
+        return " ".join(str(err).split()) or type(err).__name__
+    mark = getattr(err, "problem_mark", None)
+    where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
+    context = getattr(err, "context", None)
+    return f"{where}{problem}" + (f" ({context})" if context else "")
+
+
 def _read_ros_yaml(path: Path) -> _RosMeta:
     try:
         doc = yaml.load(path.read_text(), Loader=_RosYamlLoader)
     except UnicodeDecodeError as e:
         raise ValueError(f"{path}: not a text YAML file ({e})") from None
     except yaml.YAMLError as e:
-        raise ValueError(f"{path}: malformed YAML: {e}") from None
+        raise ValueError(
+            f"{path}: malformed YAML: {yaml_error_text(e)}"
+        ) from None
     if not isinstance(doc, dict):
         raise ValueError(
             f"{path}: map YAML must be a mapping of keys, got "
@@ -721,6 +735,11 @@ def _open_image(path: Path, f) -> Image.Image:
         raise ValueError(
             f"{path}: image exceeds the pixel limit (possible decompression "
             f"bomb): {e}"
+        ) from None
+    except Image.UnidentifiedImageError:
+        raise ValueError(
+            f"{path}: cannot open image: not an image of a known format, or "
+            "its header is corrupted"
         ) from None
     except (OSError, SyntaxError, ValueError, EOFError) as e:
         raise ValueError(f"{path}: cannot open image: {e}") from None

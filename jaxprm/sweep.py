@@ -89,7 +89,7 @@ import numpy as np
 import yaml
 
 from . import planner, sharding, xla_options
-from .map_files import load_map, reference_problem
+from .map_files import load_map, reference_problem, yaml_error_text
 from .planner import PlannerConfig, Status, plan_batch
 
 RESULTS_NAME = "results.csv"
@@ -484,9 +484,12 @@ def load_sweep_yaml(path) -> SweepSpec:
         raise FileNotFoundError(f"{path}: no such sweep file")
     try:
         data = yaml.safe_load(path.read_text())
-    except (yaml.YAMLError, UnicodeDecodeError) as e:
-        msg = " ".join(str(e).split())
-        raise ValueError(f"{path}: not valid YAML ({msg})") from None
+    except UnicodeDecodeError as e:
+        raise ValueError(f"{path}: not valid YAML (not UTF-8: {e})") from None
+    except yaml.YAMLError as e:
+        raise ValueError(
+            f"{path}: not valid YAML ({yaml_error_text(e)})"
+        ) from None
     if data is None:
         data = {}
     if not isinstance(data, dict):
@@ -1351,7 +1354,8 @@ def parse_options(items: Sequence[str]) -> dict[str, Any]:
             options[name.strip()] = yaml.safe_load(text)
         except yaml.YAMLError as err:
             raise ValueError(
-                f"--option {item!r}: the value is not YAML ({_one_line(err)})"
+                f"--option {item!r}: the value is not YAML "
+                f"({yaml_error_text(err)})"
             ) from None
     return options
 

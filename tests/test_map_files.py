@@ -428,7 +428,8 @@ def test_directory_is_rejected(tmp_path):
 @pytest.mark.parametrize(
     "text, problem",
     [
-        ("image: [unclosed\n", "malformed YAML"),
+        ("image: [unclosed\n", "malformed YAML: line 2, column 1: expected"),
+        ("image: a: b\n", "malformed YAML: line 1, column 9: mapping values"),
         ("- image: a.pgm\n", "must be a mapping"),
         ("just a string\n", "must be a mapping"),
         ("", "must be a mapping"),
@@ -578,7 +579,7 @@ def test_npy_garbage(tmp_path):
 def test_image_pil_cannot_open(tmp_path):
     path = tmp_path / "bad.png"
     path.write_bytes(b"\x89PNG garbage that is not an image")
-    with _raises(path, "cannot open image"):
+    with _raises(path, "cannot open image: not an image of a known format"):
         load_map(path)
     yaml_path = _write_yaml(tmp_path / "m.yaml", image="bad.png", resolution=1)
     with _raises(path, "cannot open image"):

@@ -516,6 +516,14 @@ def test_yaml_spec_and_errors(work, tmp_path, capsys):
     bad.write_text("nodes: [64, x]\n")
     with pytest.raises(ValueError, match="nodes"):
         sweep.load_sweep_yaml(bad)
+    bad.write_text("maps: [a.yaml\n")
+    with pytest.raises(
+        ValueError, match=r"not valid YAML \(line 2, column 1: expected"
+    ):
+        sweep.load_sweep_yaml(bad)
+    bad.write_bytes(b"\xff\xfemaps: []\n")
+    with pytest.raises(ValueError, match="not valid YAML .not UTF-8"):
+        sweep.load_sweep_yaml(bad)
 
     wrong = sweep.SweepSpec(**{**spec.to_dict(), "methods": ["rrt"]})
     with pytest.raises(ValueError, match="valid methods: \\['astar-prm'"):
