@@ -589,8 +589,8 @@ def write_tables(bench_rows, rows, robots, steps, dt, args):
     lines = [
         "# Dynamic environments: replanning vs planning from scratch",
         "",
-        f"Machine: {machine()}. Command: `python experiments/dynamic.py"
-        + (" --quick" if args.quick else "")
+        f"Machine: {machine()}. Command: `"
+        + " ".join(["python experiments/dynamic.py", *sys.argv[1:]])
         + f"` ({time.strftime('%Y-%m-%d')}).",
         "",
         "## Replan after a local change vs plan from scratch",
