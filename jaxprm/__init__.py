@@ -46,6 +46,8 @@ from .report import trimmed_stats as trimmed_stats
 from .resources import ResourceError as ResourceError
 from .resources import estimate_plan_bytes as estimate_plan_bytes
 from .roadmap import Roadmap as Roadmap
+from .roadmap_files import load_roadmap as load_roadmap
+from .roadmap_files import save_roadmap as save_roadmap
 from .scenarios import load_scenarios as load_scenarios
 from .search import extract_path as extract_path
 from .search import relax as relax
@@ -90,6 +92,7 @@ __all__ = [
     "describe",
     "extract_path",
     "load_map",
+    "load_roadmap",
     "load_scenarios",
     "load_sweep_yaml",
     "merge_results",
@@ -107,6 +110,7 @@ __all__ = [
     "resample_path",
     "run_sweep",
     "save_movingai_map",
+    "save_roadmap",
     "save_ros_map",
     "sdf_at",
     "signed_distance_field",

@@ -34,6 +34,22 @@ NEAR_BLOCK = (4.8, 6.75)  # 0.2 m from it
 CLI = "CLI (exit 2)"
 
 
+def _truncated_roadmap(w) -> Path:
+    """A small saved roadmap, cut in half."""
+    n, k = 4, 2
+    rm = jaxprm.Roadmap(
+        nodes=np.zeros((n, 2), np.float32),
+        node_valid=np.ones(n, bool),
+        nbr=np.full((n, k), n, np.int32),
+        weight=np.full((n, k), np.inf, np.float32),
+        k_node=np.full(n, k, np.int32),
+    )
+    path = jaxprm.save_roadmap(w.dir / "t.npz", rm)
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    return path
+
+
 @dataclasses.dataclass(frozen=True)
 class Bad:
     api: str  # what is called
@@ -390,6 +406,18 @@ CATALOGUE = [
             "c.scen", "version 1\n0\troom.map\t30\t20\t30\t1\t2\t2\t3.0\n"))),
     Bad("load_scenarios", "binary data", V, "scenario file is not text",
         lambda w: load_scenarios(w.file("d.scen", b"\xff\xfe\x00"))),
+    # Saved roadmaps (tests/test_replanning.py flips bytes of real ones).
+    Bad("save_roadmap", "not a Roadmap", V,
+        "save_roadmap needs a jaxprm.Roadmap",
+        lambda w: jaxprm.save_roadmap(w.dir / "r.npz", {"nodes": [0, 0]})),
+    Bad("load_roadmap", "a missing file", FNF, "no such roadmap file",
+        lambda w: jaxprm.load_roadmap(w.dir / "none.npz")),
+    Bad("load_roadmap", "not an .npz archive", V,
+        "r.npz: not a jaxprm roadmap file: not an .npz (zip) archive",
+        lambda w: jaxprm.load_roadmap(w.file("r.npz", "nodes: []\n"))),
+    Bad("load_roadmap", "a truncated file", V,
+        "t.npz: not a jaxprm roadmap file: unreadable",
+        lambda w: jaxprm.load_roadmap(_truncated_roadmap(w))),
     # Sweeps.
     Bad("load_sweep_yaml", "unknown keys", V, "unknown key(s) ['foo', 'nodez']",
         lambda w: sweep.load_sweep_yaml(

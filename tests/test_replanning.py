@@ -15,10 +15,12 @@ from jaxprm import (
     PlannerConfig,
     ReplanConfig,
     Status,
+    load_roadmap,
     plan_batch,
     replan,
     replan_batch,
     replanning,
+    save_roadmap,
     search,
 )
 from jaxprm.replanning import (
@@ -474,3 +476,85 @@ def test_chunked_replan_equals_one_vmap(scene):
         jax.tree.leaves(out.plan), jax.tree.leaves(whole.plan), strict=True
     ):
         np.testing.assert_array_equal(u, v)
+
+
+def _same_roadmap(a, b):
+    for name in a._fields:
+        x, y = getattr(a, name), getattr(b, name)
+        assert (x is None) == (y is None), name
+        if x is not None:
+            x, y = np.asarray(x), np.asarray(y)
+            assert x.dtype == y.dtype and np.array_equal(x, y), name
+
+
+def test_saved_roadmap_replans_like_the_original(scene, replanned, tmp_path):
+    """save_roadmap + load_roadmap: the same bits, and the same replans."""
+    path = save_roadmap(tmp_path / "rm.npz", scene["first"].roadmap)
+    loaded = load_roadmap(path)
+    _same_roadmap(loaded, scene["first"].roadmap)
+    keys = jax.random.split(jax.random.key(1), B)
+    again = replan_room(loaded, scene["new"], keys, previous=scene["map"])
+    for i in range(B):
+        assert np.array_equal(again.waypoints(i), replanned.waypoints(i))
+    assert np.array_equal(again.plan.cost, replanned.plan.cost)
+    assert np.array_equal(again.plan.status, replanned.plan.status)
+    # One problem's roadmap, without its search and certification fields.
+    bare = one(scene["first"].roadmap, 1)._replace(
+        cost=None, parent=None, source=None, radius=None, mu=None, map_key=None
+    )
+    _same_roadmap(load_roadmap(save_roadmap(tmp_path / "b.npz", bare)), bare)
+
+
+def test_roadmap_file_errors(scene, tmp_path):
+    rm = scene["first"].roadmap
+    with pytest.raises(FileNotFoundError, match="no such roadmap file"):
+        load_roadmap(tmp_path / "missing.npz")
+    with pytest.raises(ValueError, match="needs a jaxprm.Roadmap"):
+        save_roadmap(tmp_path / "x.npz", {"nodes": rm.nodes})
+    with pytest.raises(ValueError, match="nbr has dtype float32"):
+        save_roadmap(tmp_path / "x.npz", rm._replace(nbr=rm.weight))
+    with pytest.raises(ValueError, match="cost, parent, source go together"):
+        save_roadmap(tmp_path / "x.npz", rm._replace(cost=None))
+    assert not (tmp_path / "x.npz").exists()
+
+    path = save_roadmap(tmp_path / "rm.npz", rm)
+    good = path.read_bytes()
+    text = tmp_path / "text.npz"
+    text.write_text("nodes: [1, 2]\n")
+    with pytest.raises(ValueError, match=r"text.npz: .*not an .npz"):
+        load_roadmap(text)
+    cut = tmp_path / "cut.npz"
+    cut.write_bytes(good[: len(good) // 2])
+    with pytest.raises(ValueError, match=r"cut.npz: not a jaxprm roadmap"):
+        load_roadmap(cut)
+    # Arrays changed on disk (a neighbour index moved), the digest kept.
+    with np.load(path) as data:
+        arrays = {name: data[name] for name in data.files}
+    arrays["nbr"] = arrays["nbr"].copy()
+    arrays["nbr"][0, 0, 0] = (arrays["nbr"][0, 0, 0] + 1) % 256
+    changed = tmp_path / "changed.npz"
+    np.savez(changed, **arrays)
+    with pytest.raises(ValueError, match="digest does not match"):
+        load_roadmap(changed)
+    np.savez(changed, **{**arrays, "format": np.array("jaxprm-roadmap-0")})
+    with pytest.raises(ValueError, match="format 'jaxprm-roadmap-0'"):
+        load_roadmap(changed)
+    np.savez(changed, **{k: v for k, v in arrays.items() if k != "format"})
+    with pytest.raises(ValueError, match="no format tag"):
+        load_roadmap(changed)
+    # Any flipped byte is refused or changes nothing (zip metadata).
+    rng = np.random.default_rng(0)
+    flipped = tmp_path / "flipped.npz"
+    refused = 0
+    for pos in rng.choice(len(good), size=150, replace=False):
+        data = bytearray(good)
+        data[pos] ^= 0x5A
+        flipped.write_bytes(bytes(data))
+        try:
+            got = load_roadmap(flipped)
+        except ValueError as e:
+            assert "flipped.npz: not a jaxprm roadmap file" in str(e)
+            refused += 1
+            continue
+        _same_roadmap(got, rm)
+    assert refused > 100
