@@ -30,12 +30,13 @@ sweeps on the reference problem, so every sweep runs forwards. With one block
 (N <= 16) this is the plain Jacobi sweep.
 
 After convergence each node's parent is the neighbour u minimising
-g(u) + w(u, v) (the smallest index on ties); with positive weights the
-parent pointers never form a cycle. Without pruning the costs equal
-Dijkstra's (any order of relaxations converges to them). Pruning by an
-inadmissible heuristic can leave a node's cost above the sum along its
-parent chain (an upstream node improved later and the update was pruned);
-the planner therefore measures the extracted path itself.
+g(u) + w(u, v) (ties to the lower g(u), then the smaller index); with
+positive weights the parent pointers never form a cycle (see `relax` for
+weights below float32's resolution of the costs). Without pruning the
+costs equal Dijkstra's (any order of relaxations converges to them).
+Pruning by an inadmissible heuristic can leave a node's cost above the sum
+along its parent chain (an upstream node improved later and the update was
+pruned); the planner therefore measures the extracted path itself.
 The search is discrete; no gradient flows through it.
 """
 
@@ -301,10 +302,16 @@ def relax(
 
     Returns:
       `SearchResult`. Without pruning, `cost` equals Dijkstra's distances.
-      `parent[v]` is the neighbour u minimising cost[u] + w(u, v) (the
-      smallest index on ties; N for the source and unreached nodes), so
-      along every parent chain the costs fall strictly, the chain ends at
-      the source and its length is at most cost[v].
+      `parent[v]` is the neighbour u minimising cost[u] + w(u, v) (on
+      ties the one of lower cost, then the smallest index; N for the
+      source and unreached nodes), so along every parent chain the costs
+      fall strictly, the chain ends at the source and its length is at
+      most cost[v]. A positive weight below half a unit in the last place
+      of the cost it is added to (float32: below 3e-5 at a cost of 1000)
+      leaves that cost unchanged; two nodes so joined never point at each
+      other, but a chain through three or more can cycle, which
+      `extract_path` reports as overflow. The planner's edges are at least
+      1e-3 cell long, so this needs costs above about 1.7e4 cells.
     """
     n, k = nbr.shape
     if max_sweeps is None:
@@ -405,45 +412,64 @@ def relax(
     )
 
 
-def _best_of(via, orig, n):
-    """Row minima of via and the smallest orig attaining each."""
+def _best_of(g_from, weight, orig, n):
+    """Row minima of g_from + weight, with the g_from and the smallest orig
+    of the entry attaining each: the least via, then the least g_from."""
+    via = g_from + weight
     best = jnp.min(via, axis=1)
-    frm = jnp.min(jnp.where(via == best[:, None], orig, n), axis=1)
-    return best, frm
+    tight = via == best[:, None]
+    g_best = jnp.min(jnp.where(tight, g_from, jnp.inf), axis=1)
+    first = tight & (g_from == g_best[:, None])
+    frm = jnp.min(jnp.where(first, orig, n), axis=1)
+    return best, g_best, frm
 
 
 def _parents(g, table, src_pos, n, m, k, e):
     """Each reached node's best neighbour: argmin of g(u) + w(u, v).
 
-    The smallest node index among ties; N for the source and unreached
-    nodes. Then g(parent) + w <= g(v) along every chain, so chains are
-    acyclic (w > 0), end at the source and cost at most g(v).
+    Ties go to the neighbour of lower cost, then to the smaller node index;
+    N for the source and unreached nodes. Then g(parent) + w <= g(v) along
+    every chain, so costs never rise along it and, with weights that
+    change the costs they are added to, fall strictly: chains are acyclic,
+    end at the source and cost at most g(v). A positive weight below half
+    a unit in the last place of g(u) leaves g(u) + w == g(u) in float32;
+    preferring the lower-cost neighbour keeps two such nodes from pointing
+    at each other.
     """
-    best, frm = _best_of(g[table.src] + table.weight, table.orig, n)
+    best, g_best, frm = _best_of(g[table.src], table.weight, table.orig, n)
     # One extra entry for the "none" position M of the crowded list.
     best = jnp.pad(best, (0, 1), constant_values=jnp.inf)
+    g_best = jnp.pad(g_best, (0, 1), constant_values=jnp.inf)
     frm = jnp.pad(frm, (0, 1), constant_values=n)
 
     def chunk(i, c, state):
-        best, frm = state
+        best, g_best, frm = state
         rows, at = _layer_rows(table, i, c, k, e)
-        b2, f2 = _best_of(
-            g[table.edge_src[at]] + table.edge_weight[at],
+        b2, g2, f2 = _best_of(
+            g[table.edge_src[at]],
+            table.edge_weight[at],
             table.edge_orig[at],
             n,
         )
-        b1, f1 = best[rows], frm[rows]
-        f1 = jnp.where(
-            b2 < b1, f2, jnp.where(b2 == b1, jnp.minimum(f1, f2), f1)
+        b1, g1, f1 = best[rows], g_best[rows], frm[rows]
+        # (via, g, index) compared in that order.
+        second = (b2 < b1) | (
+            (b2 == b1) & ((g2 < g1) | ((g2 == g1) & (f2 < f1)))
         )
-        return best.at[rows].set(jnp.minimum(b1, b2)), frm.at[rows].set(f1)
+        return (
+            best.at[rows].set(jnp.where(second, b2, b1)),
+            g_best.at[rows].set(jnp.where(second, g2, g1)),
+            frm.at[rows].set(jnp.where(second, f2, f1)),
+        )
 
     def layer(i, state):
         return jax.lax.fori_loop(
             0, table.crowded_chunks, lambda c, s: chunk(i, c, s), state
         )
 
-    best, frm = jax.lax.fori_loop(0, table.layers, layer, (best, frm))
+    best, _, frm = jax.lax.fori_loop(
+        0, table.layers, layer, (best, g_best, frm)
+    )
     best, frm = best[:m], frm[:m]
     reached = jnp.isfinite(g[:m]) & jnp.isfinite(best)
     not_source = jnp.arange(m) != src_pos

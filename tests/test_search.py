@@ -175,19 +175,20 @@ def test_eager_equals_jit():
 
 
 def smallest_index_parents(nbr, weight, cost, source):
-    """[N] the smallest-index u minimising cost[u] + w over every slot
-    joining u and v (both directions), in float32; N for the source and
-    unreached nodes."""
+    """[N] the u minimising cost[u] + w over every slot joining u and v
+    (both directions), in float32, ties to the lower cost[u], then the
+    smaller index; N for the source and unreached nodes."""
     n = nbr.shape[0]
     best = np.full(n, np.inf, np.float32)
+    g_best = np.full(n, np.inf, np.float32)
     parent = np.full(n, n, np.int64)
     rows, cols = np.nonzero(nbr < n)
     for u, j in zip(rows, cols, strict=True):
         v, w = int(nbr[u, j]), np.float32(weight[u, j])
         for a, b in ((u, v), (v, u)):
-            via = np.float32(cost[a]) + w
-            if via < best[b] or (via == best[b] and a < parent[b]):
-                best[b], parent[b] = via, a
+            via, g = np.float32(cost[a]) + w, np.float32(cost[a])
+            if (via, g, a) < (best[b], g_best[b], parent[b]):
+                best[b], g_best[b], parent[b] = via, g, a
     parent[~np.isfinite(cost)] = n
     parent[source] = n
     return parent
@@ -263,6 +264,68 @@ def test_hub_with_many_in_edges_and_a_visiting_order():
         u = parent[v]
         edge = w_of[(min(u, v), max(u, v))]
         np.testing.assert_allclose(got[u] + edge, got[v], rtol=1e-5)
+
+
+def _follow(parent, node, source):
+    """The parent chain from node: (nodes, reached the source)."""
+    n = parent.shape[0]
+    chain = [node]
+    while chain[-1] != source and parent[chain[-1]] < n and len(chain) <= n:
+        chain.append(int(parent[chain[-1]]))
+    return chain, chain[-1] == source
+
+
+@pytest.mark.parametrize("twin_first", [False, True])
+def test_sub_ulp_edges_never_make_a_parent_cycle(twin_first):
+    """A positive weight below half an ulp of the cost (g + w == g in
+    float32) joins two nodes of equal cost; neither may be the other's
+    parent, whichever has the smaller index."""
+    n = 6
+    a, b = (3, 2) if twin_first else (2, 3)
+    nbr = np.full((n, 2), n, np.int32)
+    weight = np.full((n, 2), np.inf, np.float32)
+    for u, v, w, slot in [
+        (0, 4, 50.0, 0), (0, 5, 50.0, 1), (4, a, 50.0, 0), (5, b, 50.0, 0),
+        (a, b, 1e-6, 1), (b, 1, 1.0, 1),
+    ]:  # fmt: skip
+        nbr[u, slot], weight[u, slot] = v, w
+    res = relax(jnp.asarray(nbr), jnp.asarray(weight), 0, 1)
+    cost, parent = np.asarray(res.cost), np.asarray(res.parent)
+    assert cost[a] == cost[b] == 100.0
+    assert (parent[a], parent[b]) == (4, 5)
+    path = extract_path(res.parent, 0, 1, 8)
+    assert int(path.count) == 4 and not bool(path.overflow)
+    assert np.asarray(path.nodes)[:4].tolist() == [0, 5, b, 1]
+
+
+def test_sub_ulp_edges_in_a_crowded_graph_keep_chains_acyclic():
+    """Costs of thousands of metres, 60 disjoint pairs of nodes joined by
+    edges of 1e-5 (below half an ulp of those costs) and a crowded node
+    (extra in-edge layers): the parents are the oracle's, costs never rise
+    along a chain, and every chain ends at the source."""
+    rng = np.random.default_rng(3)
+    n, k = 300, 4
+    nbr, weight = random_graph(rng, n=n, k=k, p_missing=0.1)
+    weight = np.where(np.isfinite(weight), weight * 1000.0, np.inf)
+    twins = rng.permutation(n)[:120].reshape(60, 2)
+    nbr[twins[:, 0], 1] = twins[:, 1]
+    weight[twins[:, 0], 1] = 1e-5
+    listers = np.setdiff1d(np.arange(1, n, 3), twins)
+    nbr[listers, 2] = 7  # node 7 has ~60 in-edges
+    weight[listers, 2] = rng.uniform(100.0, 5000.0, listers.size)
+    weight = weight.astype(np.float32)
+    res = relax(jnp.asarray(nbr), jnp.asarray(weight), 0, 1)
+    cost, parent = np.asarray(res.cost), np.asarray(res.parent)
+    ref = scipy_costs(nbr, weight, 0)
+    assert np.array_equal(np.isfinite(cost), np.isfinite(ref))
+    # Some twins sit at equal float32 cost: the case that could cycle.
+    fin = np.isfinite(cost[twins]).all(axis=1)
+    assert (cost[twins[fin, 0]] == cost[twins[fin, 1]]).sum() > 5
+    assert np.array_equal(parent, smallest_index_parents(nbr, weight, cost, 0))
+    for v in np.nonzero(np.isfinite(cost))[0]:
+        chain, reached = _follow(parent, int(v), 0)
+        assert reached, (v, chain)
+        assert (np.diff(cost[chain]) <= 0).all()
 
 
 @pytest.mark.parametrize("e", [1, 33, 256, 257, 1008, 10000, 70000])
