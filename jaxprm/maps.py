@@ -308,16 +308,30 @@ def bilinear_cell(grid_map: GridMap, xy):
       xy: [..., 2] world (x, y) in metres.
 
     Returns:
-      (i0 [..., 2] int32 (column, row) of the lower corner, frac [..., 2]
-      in [0, 1], excess [...] metres beyond the clamped span).
+      (i0 [..., 2] int32 (column, row) of the top-left corner of the four
+      cells, frac [..., 2] in [0, 1] towards the next column and row,
+      excess [...] metres beyond the clamped span).
     """
     h, w = grid_map.shape
-    p = world_to_pixel(grid_map, xy)
+    # Column and row counted from the lower-left cell centre: no term
+    # depends on the map's height, so a map padded above (`stack_maps`)
+    # gives the same bits wherever the lookup stays inside the original.
+    q, res = _as_float(xy), grid_map.resolution
+    p = jnp.stack(
+        [(q[..., i] - grid_map.origin[i]) / res - 0.5 for i in (0, 1)], -1
+    )
     hi = jnp.broadcast_to(jnp.array([w - 1, h - 1], p.dtype), p.shape)
     pc = jnp.clip(p, 0.0, hi)
     excess = safe_norm(p - pc) * grid_map.resolution
     c0 = jnp.clip(jnp.floor(pc), 0.0, jnp.maximum(hi - 1.0, 0.0))
-    return c0.astype(jnp.int32), pc - c0, excess
+    frac = pc - c0
+    c0 = c0.astype(jnp.int32)
+    if h == 1:
+        return c0, frac, excess
+    # Rows from the top: the upper of the two rows, and the fraction
+    # downwards from it.
+    i0 = jnp.stack([c0[..., 0], h - 2 - c0[..., 1]], axis=-1)
+    return i0, jnp.stack([frac[..., 0], 1.0 - frac[..., 1]], axis=-1), excess
 
 
 def sdf_at(grid_map: GridMap, xy) -> jax.Array:

@@ -491,6 +491,44 @@ def test_uint32_keys_and_lists_of_maps(room):
         assert np.array_equal(res.waypoints(i), alone.waypoints(j))
 
 
+def test_listed_smaller_map_smooths_and_weighs_as_alone(room):
+    """With the gradient smoother and mu > 0 (bilinear lookups of the
+    distance field in the smoother and the edge weights), a map padded
+    above and to the right in a list plans as it does alone, bit for bit,
+    where its paths keep more than half a cell from its top and right
+    edges."""
+    grid_map, _ = room
+    small, _ = room_map(h=30, w=50, res=0.5, wall_col=24)
+    config = cfg(smoothing="gradient", num_waypoints=32, smoothing_steps=40)
+    keys = jax.random.split(jax.random.key(0), 4)
+    goal = (22.0, 12.0)  # around the wall's end: a bent route
+    mu = np.array([0.0, 1.5, 0.0, 0.7], np.float32)
+    listed = plan_batch(
+        [grid_map, small] * 2,
+        [START] * 4,
+        [GOAL, goal] * 2,
+        keys,
+        config,
+        radius=RADIUS,
+        mu=mu,
+    )
+    alone = plan_batch(
+        small, [START] * 2, [goal] * 2, keys[1::2], config,
+        radius=RADIUS, mu=mu[1::2],
+    )  # fmt: skip
+    for j, i in enumerate((1, 3)):
+        assert bool(alone.success[j]) and bool(alone.smoothed[j])
+        for name in ("nodes", "nbr", "weight"):
+            np.testing.assert_array_equal(
+                getattr(listed.roadmap, name)[i],
+                getattr(alone.roadmap, name)[j],
+            )
+        pts = alone.waypoints(j)
+        assert np.array_equal(listed.waypoints(i), pts)
+        assert pts[:, 0].max() < 25.0 - 0.25 and pts[:, 1].max() < 15 - 0.25
+        assert len({tuple(np.round(p, 3)) for p in pts}) > 2  # not straight
+
+
 @pytest.mark.parametrize("smoother", ["gradient", "bspline"])
 def test_smoothing_in_the_pipeline_is_certified(room, smoother):
     grid_map, occ = room
