@@ -665,8 +665,10 @@ def _phi(grid_map: GridMap, xy: jax.Array) -> jax.Array:
     return res / jnp.maximum(sdf_at(grid_map, xy), res)
 
 
-def _mean3(x, y, z):
-    return (x + y + z) / 3.0
+def _edge_mean(end_a, mid, end_b):
+    """Mean of an edge's values at its ends and midpoint; the ends are
+    added first, so both directions of an edge get the same bits."""
+    return ((end_a + end_b) + mid) / 3.0
 
 
 def table_segments(xy: jax.Array, nbr: jax.Array):
@@ -867,7 +869,7 @@ def slot_weights(grid_map: GridMap, xy, rows, nbr, length, mu) -> jax.Array:
     phi_node = jnp.concatenate(
         [_phi(grid_map, xy), jnp.ones((1,), jnp.float32)]
     )
-    phi = _mean3(
+    phi = _edge_mean(
         phi_node[rows],
         _phi(grid_map, 0.5 * (xy[rows] + xy_pad[nbr])),
         phi_node[nbr],
