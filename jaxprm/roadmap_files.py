@@ -147,11 +147,14 @@ def load_roadmap(path) -> Roadmap:
         since it was written, or arrays of the wrong dtype or shape).
     """
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():
         raise FileNotFoundError(f"{path}: no such roadmap file")
 
     def bad(msg):
         return ValueError(f"{path}: not a jaxprm roadmap file: {msg}")
+
+    if not path.is_file():
+        raise bad("not a regular file")
 
     with open(path, "rb") as f:
         if f.read(4) != b"PK\x03\x04":

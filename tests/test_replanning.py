@@ -519,6 +519,8 @@ def test_roadmap_file_errors(scene, tmp_path):
 
     path = save_roadmap(tmp_path / "rm.npz", rm)
     good = path.read_bytes()
+    with pytest.raises(ValueError, match="not a regular file"):
+        load_roadmap(tmp_path)
     text = tmp_path / "text.npz"
     text.write_text("nodes: [1, 2]\n")
     with pytest.raises(ValueError, match=r"text.npz: .*not an .npz"):
