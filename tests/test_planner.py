@@ -527,6 +527,17 @@ def test_listed_smaller_map_smooths_and_weighs_as_alone(room):
         assert np.array_equal(listed.waypoints(i), pts)
         assert pts[:, 0].max() < 25.0 - 0.25 and pts[:, 1].max() < 15 - 0.25
         assert len({tuple(np.round(p, 3)) for p in pts}) > 2  # not straight
+        # An edge listed by both its ends has one weight, bit for bit.
+        nbr = np.asarray(alone.roadmap.nbr[j])
+        weight = np.asarray(alone.roadmap.weight[j])
+        n = nbr.shape[0]
+        u, slot = np.nonzero(nbr < n)
+        v = nbr[u, slot]
+        back = nbr[v] == u[:, None]  # [E, K]: v lists u in that slot
+        both = back.any(axis=1)
+        assert both.sum() > 100
+        w_back = weight[v[both], np.argmax(back[both], axis=1)]
+        assert np.array_equal(weight[u[both], slot[both]], w_back)
 
 
 @pytest.mark.parametrize("smoother", ["gradient", "bspline"])
