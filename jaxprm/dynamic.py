@@ -56,8 +56,10 @@ from .smoothing import (
     SmoothingWeights,
     SmoothResult,
     _check_waypoints,
+    _concrete,
     _cost,
     _minimise,
+    check_cost_parameters,
 )
 
 # Clearance (metres, relative to the map resolution) left over beyond r so
@@ -534,15 +536,23 @@ def _frame_sdf_at(sdf_stack, grid, xy, frame):
     return out.reshape(xy.shape[:-1])
 
 
+def _check_timed_map(timed) -> None:
+    if not isinstance(timed, TimedMap):
+        raise ValueError(
+            "timed must be a TimedMap (jaxprm.timed_map), got "
+            f"{type(timed).__name__}"
+        )
+
+
 def time_trajectory(waypoints: jax.Array, count, speed, t0=0.0) -> jax.Array:
     """Times at which a robot moving at constant speed passes the waypoints.
 
     Args:
       waypoints: [M, 2] world metres; entries >= count are padding.
       count: [] int32 valid entries.
-      speed: [] metres per second, > 0 (a Python or numpy number is
-        checked: ValueError otherwise; a traced one that is not gives
-        times that `check_timed` never certifies).
+      speed: [] metres per second, > 0 (a concrete value is checked:
+        ValueError otherwise; a traced one that is not gives times that
+        `check_timed` never certifies).
       t0: [] start time, seconds from the start of the scenario (times
         are float32; `check_timed` certifies none beyond +-`MAX_TIME_S`).
 
@@ -550,10 +560,17 @@ def time_trajectory(waypoints: jax.Array, count, speed, t0=0.0) -> jax.Array:
       [M] float32 seconds: t0 + arc length / speed; padding gets the time
       of the last valid waypoint.
     """
-    if isinstance(speed, int | float | np.number) and not (
-        math.isfinite(speed) and speed > 0
+    shape = np.shape(waypoints)
+    if len(shape) != 2 or shape[1] != 2 or shape[0] < 1:
+        raise ValueError(
+            f"waypoints must have shape [M, 2] with M >= 1, got {shape}"
+        )
+    concrete = _concrete(speed)
+    if concrete is not None and not (
+        concrete.shape == () and math.isfinite(concrete) and concrete > 0
     ):
-        raise ValueError(f"speed={speed!r} must be finite and > 0")
+        raise ValueError(f"speed={speed!r} must be finite and > 0 (one number)")
+    waypoints = jnp.asarray(waypoints)
     m = waypoints.shape[0]
     count = jnp.clip(jnp.asarray(count, jnp.int32), 1, m)
     idx = jnp.arange(m)
@@ -691,6 +708,7 @@ def check_timed(
     """
     waypoints = jnp.asarray(waypoints)
     times = jnp.asarray(times)
+    _check_timed_map(timed)
     _check_waypoints(waypoints)
     m = waypoints.shape[0]
     if times.shape != (m,):
@@ -787,6 +805,8 @@ def timed_trajectory_cost(
       [] cost in metres.
     """
     _check_waypoints(waypoints)
+    _check_timed_map(timed)
+    check_cost_parameters(weights, radius, temperature, softness)
     q = jnp.asarray(waypoints, jnp.float32)
     return _cost(
         q,
@@ -842,6 +862,8 @@ def smooth_timed_path(
       `SmoothResult`.
     """
     _check_waypoints(waypoints)
+    _check_timed_map(timed)
+    check_cost_parameters(weights, radius, temperature, softness)
     if steps < 0:
         raise ValueError(f"steps={steps} must be >= 0")
     q = jnp.asarray(waypoints, jnp.float32)

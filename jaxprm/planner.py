@@ -91,7 +91,8 @@ _STATUS_TEXT = {
     "than the robot radius from every obstacle",
     Status.INVALID_GOAL: "goal is off the map, not certified farther than "
     "the robot radius from every obstacle, or equal to the start",
-    Status.NO_PATH: "the roadmap does not connect start and goal",
+    Status.NO_PATH: "no path found: the roadmap does not connect start "
+    "and goal (or, with NOT_CONVERGED, the search stopped first)",
     Status.KNN_OVERFLOW: "the neighbour search could not guarantee exact "
     "nearest candidates for some nodes (a very uneven sample; "
     'neighbor_search="dense" is always exact)',

@@ -139,15 +139,55 @@ class SmoothResult(NamedTuple):
     metrics: PathMetrics | None = None
 
 
-def _check_waypoints(waypoints: jax.Array) -> None:
-    if waypoints.ndim != 2 or waypoints.shape[-1] != 2:
+def _check_waypoints(waypoints) -> None:
+    shape = np.shape(waypoints)
+    if len(shape) != 2 or shape[-1] != 2:
+        raise ValueError(f"waypoints must have shape [M, 2], got {shape}")
+    if shape[0] < 2:
+        raise ValueError(f"waypoints needs M >= 2 points, got M={shape[0]}")
+
+
+def _concrete(value):
+    """`value` as a float64 numpy array, or None while it is traced."""
+    try:
+        return np.asarray(value, np.float64)
+    except (
+        jax.errors.TracerArrayConversionError,
+        jax.errors.ConcretizationTypeError,
+    ):
+        return None
+
+
+def check_cost_parameters(weights, radius, temperature, softness) -> None:
+    """Raises ValueError for a concrete cost parameter out of range.
+
+    Weights and radius must be finite and >= 0, temperature and softness
+    finite and > 0. Traced values are not checked (they are the caller's
+    to validate, as `plan_batch` does on the host).
+    """
+    if len(weights) != 3:
         raise ValueError(
-            f"waypoints must have shape [M, 2], got {waypoints.shape}"
+            f"weights must be (w1, w2, w3), got {len(weights)} values"
         )
-    if waypoints.shape[0] < 2:
-        raise ValueError(
-            f"waypoints needs M >= 2 points, got M={waypoints.shape[0]}"
-        )
+    named = [
+        *((f"weights.{n}", w, False) for n, w in zip(
+            SmoothingWeights._fields, weights, strict=True
+        )),
+        ("radius", radius, False),
+        ("temperature", temperature, True),
+        ("softness", softness, True),
+    ]  # fmt: skip
+    for name, value, positive in named:
+        arr = _concrete(value)
+        if arr is None:
+            continue
+        bad = ~np.isfinite(arr) | ((arr <= 0) if positive else (arr < 0))
+        if np.any(bad):
+            shown = arr.reshape(-1)[np.argmax(bad.reshape(-1))]
+            raise ValueError(
+                f"{name}={shown:g} must be finite and "
+                f"{'> 0' if positive else '>= 0'}"
+            )
 
 
 def _check_single_map(grid_map) -> None:
@@ -280,6 +320,7 @@ def trajectory_cost(
     """
     _check_waypoints(waypoints)
     _check_single_map(grid_map)
+    check_cost_parameters(weights, radius, temperature, softness)
     dtype = jnp.result_type(waypoints, grid_map.sdf, jnp.float32)
     q = jnp.asarray(waypoints, dtype)
     return _cost(
@@ -392,6 +433,7 @@ def smooth_path(
     """
     _check_waypoints(waypoints)
     _check_single_map(grid_map)
+    check_cost_parameters(weights, radius, temperature, softness)
     if steps < 0:
         raise ValueError(f"steps={steps} must be >= 0")
     dtype = jnp.result_type(waypoints, grid_map.sdf, jnp.float32)

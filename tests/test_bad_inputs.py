@@ -406,6 +406,28 @@ CATALOGUE = [
             "c.scen", "version 1\n0\troom.map\t30\t20\t30\t1\t2\t2\t3.0\n"))),
     Bad("load_scenarios", "binary data", V, "scenario file is not text",
         lambda w: load_scenarios(w.file("d.scen", b"\xff\xfe\x00"))),
+    # Smoothing and timed trajectories (checked where values are concrete).
+    Bad("trajectory_cost, smooth_path", "waypoints not [M, 2], or M < 2", V,
+        "waypoints must have shape [M, 2], got (4,)",
+        lambda w: jaxprm.trajectory_cost([1.0, 2.0, 3.0, 4.0], w.map)),
+    Bad("trajectory_cost, smooth_path",
+        "a negative or NaN weight or radius", V,
+        "weights.safety=-1 must be finite and >= 0",
+        lambda w: jaxprm.smooth_path(
+            [[1.0, 1.0], [4.0, 4.0]], w.map, weights=(1.0, -1.0, 1.0))),
+    Bad("trajectory_cost, smooth_path", "temperature or softness <= 0", V,
+        "temperature=0 must be finite and > 0",
+        lambda w: jaxprm.trajectory_cost(
+            [[1.0, 1.0], [4.0, 4.0]], w.map, temperature=0.0)),
+    Bad("time_trajectory", "speed <= 0, NaN or not one number", V,
+        "speed=array(0.) must be finite and > 0",
+        lambda w: jaxprm.time_trajectory(
+            np.zeros((3, 2)), 3, np.array(0.0))),
+    Bad("timed_trajectory_cost, smooth_timed_path, check_timed",
+        "a GridMap where a TimedMap is needed", V,
+        "timed must be a TimedMap (jaxprm.timed_map), got GridMap",
+        lambda w: jaxprm.timed_trajectory_cost(
+            np.zeros((3, 2)), w.map, speed=1.0)),
     # Saved roadmaps (tests/test_replanning.py flips bytes of real ones).
     Bad("save_roadmap", "not a Roadmap", V,
         "save_roadmap needs a jaxprm.Roadmap",

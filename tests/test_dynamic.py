@@ -291,9 +291,27 @@ def test_bad_input_raises():
         moving_obstacles(discs=[([1.0, 2.0], [0.0], [[0, 0]])])
     with pytest.raises(ValueError, match=r"centres \(1, 3\) must be"):
         moving_obstacles(discs=[(1.0, [0.0], [[0, 0, 0]])])
-    for speed in (0.0, -1.0, float("nan")):
+    for speed in (0.0, -1.0, float("nan"), np.array(0.0), np.ones(2)):
         with pytest.raises(ValueError, match="must be finite and > 0"):
             time_trajectory(jnp.zeros((3, 2)), 3, speed)
+    for shape in ((3,), (3, 3), (0, 2), (2, 3, 2)):
+        with pytest.raises(ValueError, match="must have shape \\[M, 2\\]"):
+            time_trajectory(jnp.zeros(shape), 1, 1.0)
+    # A traced speed is the caller's to check: no error, the same times.
+    traced = jax.jit(lambda v: time_trajectory(jnp.ones((3, 2)), 3, v))(2.0)
+    assert np.array_equal(traced, time_trajectory(jnp.ones((3, 2)), 3, 2.0))
+    with pytest.raises(ValueError, match="timed must be a TimedMap"):
+        check_timed(grid, jnp.zeros((3, 2)), 3, jnp.arange(3.0), 0.5)
+    with pytest.raises(ValueError, match="timed must be a TimedMap"):
+        smooth_timed_path(jnp.zeros((3, 2)), grid, speed=1.0)
+    tm = timed_map(grid)
+    for kw, text in (
+        (dict(softness=0.0), "softness=0 must be finite and > 0"),
+        (dict(radius=float("nan")), "radius=nan must be finite and >= 0"),
+        (dict(weights=(1.0, 1.0, -2.0)), "weights.curvature=-2"),
+    ):
+        with pytest.raises(ValueError, match=text):
+            timed_trajectory_cost(jnp.zeros((3, 2)), tm, speed=1.0, **kw)
     with pytest.raises(ValueError, match="obstacles must be MovingObstacles"):
         timed_map(grid, None, [DISC])
     with pytest.raises(ValueError, match="grid_map must be a single map"):
