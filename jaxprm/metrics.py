@@ -93,14 +93,15 @@ def _ordered_sum(x: jax.Array) -> jax.Array:
 
 
 def _norm(delta: jax.Array) -> jax.Array:
-    """|delta| of [..., 2], zero gradient at 0, the same bits in any batch.
+    """|delta| of [..., 2], zero gradient at 0, the same bits in any batch;
+    NaN for a NaN component (a NaN vertex is never a zero-length segment).
 
     The squares are rounded before they are added (`maps.round_product`).
     """
     sq = round_product(delta * delta)
     sq = sq[..., 0] + sq[..., 1]
-    nonzero = sq > 0
-    return jnp.where(nonzero, jnp.sqrt(jnp.where(nonzero, sq, 1.0)), 0.0)
+    zero = sq == 0
+    return jnp.where(zero, 0.0, jnp.sqrt(jnp.where(zero, 1.0, sq)))
 
 
 def _segments(pts: jax.Array, count: jax.Array):

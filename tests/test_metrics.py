@@ -154,6 +154,19 @@ def test_zero_length_segments_are_skipped():
         assert float(fn(all_same, 5)) == 0.0
 
 
+def test_nan_vertex_is_not_a_zero_length_segment():
+    """A NaN among the valid vertices makes the length NaN (padding NaN
+    stays ignored)."""
+    nan = float("nan")
+    for pts in ([[2.0, 2.0], [5.0, 2.0], [nan, 6.0], [8.0, 6.0]],
+                [[2.0, 2.0], [nan, nan], [8.0, 6.0]]):  # fmt: skip
+        q = pad(pts)
+        assert np.isnan(float(length_jit(q, len(pts))))
+        m = path_metrics(GridMap.from_occupancy(np.zeros((12, 12))), q, 3)
+        assert np.isnan(float(m.length)) and not bool(m.clearance_ok)
+    assert float(length_jit(pad([[2.0, 2.0], [5.0, 2.0]]), 2)) == 3.0
+
+
 def sample_points(pts, count, samples):
     """The points min_clearance samples, in numpy."""
     p = np.asarray(pts[:count], np.float64)
