@@ -38,7 +38,9 @@ class PathMetrics(NamedTuple):
 
     length: jax.Array  # [], float32, metres
     smoothness: jax.Array  # [], float32, degrees of heading change per metre
-    min_clearance: jax.Array  # [], float32, metres (certified lower bound)
+    # [], float32, metres: the least certified clearance at the sampled
+    # points (between samples it can be up to half their spacing lower)
+    min_clearance: jax.Array
     max_curvature: jax.Array  # [], float32, 1/m
     clearance_ok: jax.Array  # [], bool, min_clearance >= min_clearance_m
     curvature_ok: jax.Array  # [], bool, max_curvature < max_curvature_per_m
