@@ -624,15 +624,25 @@ def yaml_error_text(err: yaml.YAMLError) -> str:
     return f"{where}{problem}" + (f" ({context})" if context else "")
 
 
-def _read_ros_yaml(path: Path) -> _RosMeta:
+def read_yaml_file(path: Path, loader=yaml.SafeLoader):
+    """Parses a YAML file.
+
+    Raises:
+      ValueError: naming the file for text that is not UTF-8 or not YAML
+        (with the line and column of the problem).
+    """
     try:
-        doc = yaml.load(path.read_text(), Loader=_RosYamlLoader)
+        return yaml.load(path.read_bytes().decode("utf-8"), Loader=loader)
     except UnicodeDecodeError as e:
-        raise ValueError(f"{path}: not a text YAML file ({e})") from None
+        raise ValueError(f"{path}: not a UTF-8 text YAML file ({e})") from None
     except yaml.YAMLError as e:
         raise ValueError(
             f"{path}: malformed YAML: {yaml_error_text(e)}"
         ) from None
+
+
+def _read_ros_yaml(path: Path) -> _RosMeta:
+    doc = read_yaml_file(path, _RosYamlLoader)
     if not isinstance(doc, dict):
         raise ValueError(
             f"{path}: map YAML must be a mapping of keys, got "

@@ -89,7 +89,12 @@ import numpy as np
 import yaml
 
 from . import planner, sharding, xla_options
-from .map_files import load_map, reference_problem, yaml_error_text
+from .map_files import (
+    load_map,
+    read_yaml_file,
+    reference_problem,
+    yaml_error_text,
+)
 from .planner import PlannerConfig, Status, plan_batch
 
 RESULTS_NAME = "results.csv"
@@ -482,14 +487,7 @@ def load_sweep_yaml(path) -> SweepSpec:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such sweep file")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except UnicodeDecodeError as e:
-        raise ValueError(f"{path}: not valid YAML (not UTF-8: {e})") from None
-    except yaml.YAMLError as e:
-        raise ValueError(
-            f"{path}: not valid YAML ({yaml_error_text(e)})"
-        ) from None
+    data = read_yaml_file(path)
     if data is None:
         data = {}
     if not isinstance(data, dict):

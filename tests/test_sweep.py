@@ -518,11 +518,11 @@ def test_yaml_spec_and_errors(work, tmp_path, capsys):
         sweep.load_sweep_yaml(bad)
     bad.write_text("maps: [a.yaml\n")
     with pytest.raises(
-        ValueError, match=r"not valid YAML \(line 2, column 1: expected"
+        ValueError, match=r"malformed YAML: line 2, column 1: expected"
     ):
         sweep.load_sweep_yaml(bad)
     bad.write_bytes(b"\xff\xfemaps: []\n")
-    with pytest.raises(ValueError, match="not valid YAML .not UTF-8"):
+    with pytest.raises(ValueError, match="not a UTF-8 text YAML file"):
         sweep.load_sweep_yaml(bad)
 
     wrong = sweep.SweepSpec(**{**spec.to_dict(), "methods": ["rrt"]})
