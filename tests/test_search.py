@@ -310,7 +310,7 @@ def test_sub_ulp_edges_in_a_crowded_graph_keep_chains_acyclic():
     twins = rng.permutation(n)[:120].reshape(60, 2)
     nbr[twins[:, 0], 1] = twins[:, 1]
     weight[twins[:, 0], 1] = 1e-5
-    listers = np.setdiff1d(np.arange(1, n, 3), twins)
+    listers = np.setdiff1d(np.arange(1, n, 3), [*twins.reshape(-1), 7])
     nbr[listers, 2] = 7  # node 7 has ~60 in-edges
     weight[listers, 2] = rng.uniform(100.0, 5000.0, listers.size)
     weight = weight.astype(np.float32)
