@@ -121,12 +121,14 @@ def save_roadmap(path, roadmap: Roadmap) -> Path:
         digest=np.array(_digest(arrays)),
         **arrays,
     )
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    from .sweep import _atomic_write
+
     try:
-        tmp.write_bytes(buf.getvalue())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+        _atomic_write(path, buf.getvalue())
+    finally:  # a write that failed leaves no temporary file behind
+        path.with_name(f".{path.name}.{os.getpid()}.tmp").unlink(
+            missing_ok=True
+        )
     return path
 
 
