@@ -70,24 +70,42 @@ PROTOCOL_NOTE = (
 def trimmed_stats(values) -> tuple[float, float]:
     """Mean and sample std after dropping one max and one min (n >= 3).
 
+    NaN propagates: a NaN value has no rank, so which values to drop is
+    undefined, and the result is (NaN, NaN). (Failed plans never reach
+    here as NaN: `summary_table` averages path metrics over successful
+    plans only, and a failed plan's length is inf, not NaN.) Infinities
+    sort as the largest and smallest values.
+
     Args:
-      values: a sequence of numbers.
+      values: [n] numbers, a 1-D sequence or array.
 
     Returns:
       (mean, std) of the kept values; std uses ddof=1 and is NaN when
-      fewer than two values are kept; both are NaN for no values.
+      fewer than two values are kept; both are NaN for no values and for
+      any NaN value.
+
+    Raises:
+      ValueError: for values that are not 1-D (a scalar, None, a table).
 
     Examples:
       >>> trimmed_stats([1.0, 2.0, 4.0, 100.0])
       (3.0, 1.4142135623730951)
       >>> trimmed_stats([5.0, 7.0])
       (6.0, 1.4142135623730951)
+      >>> trimmed_stats([1.0, 2.0, float("nan")])
+      (nan, nan)
     """
-    v = np.sort(np.asarray(values, np.float64).reshape(-1))
+    v = np.asarray(values, np.float64)
+    if v.ndim != 1:
+        raise ValueError(
+            f"values={values!r:.60} must be 1-D (a sequence of numbers), "
+            f"got shape {v.shape}"
+        )
+    if v.size == 0 or np.isnan(v).any():
+        return math.nan, math.nan
+    v = np.sort(v)
     if v.size >= 3:
         v = v[1:-1]
-    if v.size == 0:
-        return math.nan, math.nan
     mean = float(np.mean(v))
     std = float(np.std(v, ddof=1)) if v.size >= 2 else math.nan
     return mean, std
@@ -97,6 +115,93 @@ def _num(text) -> float:
     if text is None or text == "":
         return math.nan
     return float(text)
+
+
+# Columns `summary_table` reads from every row; the metrics among them hold
+# numbers ("" for none), the counts integers.
+_TABLE_COLUMNS = (
+    "method",
+    "n_nodes",
+    "k",
+    "success",
+    "length",
+    "raw_length",
+    "time_per_plan_s",
+    "smoothness",
+    "explored_nodes",
+)
+_METRIC_COLUMNS = _TABLE_COLUMNS[4:]
+_COUNT_COLUMNS = ("n_nodes", "k", "k_max")
+
+
+def _success_text(value, where: str) -> str:
+    """A success value (a number, a bool or text) as the text 1 or 0."""
+    if isinstance(value, bool | np.bool_):
+        return "1" if value else "0"
+    number = None
+    if isinstance(value, str):
+        text = value.strip().lower()
+        if text in ("true", "false"):
+            return "1" if text == "true" else "0"
+        try:
+            number = float(text)
+        except ValueError:
+            pass
+    elif isinstance(value, int | float | np.number):
+        number = value
+    if number is None or number not in (0, 1):
+        raise ValueError(
+            f"{where}: success={value!r} must be 1 or 0 (or true or false)"
+        )
+    return "1" if number == 1 else "0"
+
+
+def _count_text(value, where: str, column: str) -> str:
+    """Canonical text of an integer column ("128" for 128, 128.0, "128.0")."""
+    if isinstance(value, int | np.integer) and not isinstance(value, bool):
+        return str(int(value))
+    number = None
+    if isinstance(value, str | float | np.floating):
+        try:
+            number = float(value)
+        except ValueError:
+            pass
+    if number is None or not number.is_integer():
+        raise ValueError(f"{where}: {column}={value!r} must be an integer")
+    return str(int(number))
+
+
+def _table_rows(rows) -> list[dict[str, str]]:
+    """Rows as text, checked and normalised for `summary_table`."""
+    rows = list(rows)
+    out = []
+    optional = [*_SPLIT_COLUMNS, "length_ratio"]
+    present = [c for c in optional if any(c in r for r in rows)]
+    for i, r in enumerate(rows):
+        where = f"rows[{i}]"
+        missing = [c for c in _TABLE_COLUMNS if c not in r]
+        if missing:
+            raise ValueError(
+                f"{where} has no column(s) {missing}; summary_table needs "
+                f"{list(_TABLE_COLUMNS)}"
+            )
+        text = {k: ("" if v is None else str(v)) for k, v in r.items()}
+        for c in present:  # a split column some rows lack: "" there
+            text.setdefault(c, "")
+        text["success"] = _success_text(r["success"], where)
+        for c in _COUNT_COLUMNS:
+            if c in r and r[c] is not None and r[c] != "":
+                text[c] = _count_text(r[c], where, c)
+        for c in [*_METRIC_COLUMNS, "length_ratio"]:
+            if text.get(c):
+                try:
+                    float(text[c])
+                except ValueError:
+                    raise ValueError(
+                        f"{where}: {c}={r[c]!r} must be a number"
+                    ) from None
+        out.append(text)
+    return out
 
 
 def _sort_key(value: str):
@@ -113,9 +218,11 @@ def _varying(rows, columns) -> list[str]:
 
 
 def _fmt_stat(values, digits: int, scale: float = 1.0) -> str:
+    if not values:
+        return "—"
     mean, std = trimmed_stats(values)
     if math.isnan(mean):
-        return "—"
+        return "nan"  # a NaN value, not a missing one
     if math.isnan(std):
         return f"{mean * scale:.{digits}f}"
     return f"{mean * scale:.{digits}f} ± {std * scale:.{digits}f}"
@@ -141,14 +248,24 @@ def summary_table(rows: Sequence[Mapping]) -> str:
 
     Args:
       rows: result rows (dicts of column -> text or number, as
-        `sweep.read_results` or `merge_results` return).
+        `sweep.read_results` or `merge_results` return). Each needs the
+        columns method, n_nodes, k, success, length, raw_length,
+        time_per_plan_s, smoothness and explored_nodes. `success` is 1 or 0
+        as a number, a bool or text ("1", "0", "1.0", "true", "False",
+        ...); n_nodes, k and k_max are integers, also as integral floats
+        (128.0). A split column (radius, ...) that some rows lack is empty
+        there. A NaN metric shows as "nan" (see `trimmed_stats`); "—" is
+        a cell without values.
 
     Returns:
       The table, one line per row, ending in a newline ("" for no rows).
+
+    Raises:
+      ValueError: naming the row (``rows[i]``) and the column for a missing
+        column, a success value that is not 1 or 0, a non-integer N or k,
+        or a metric that is not a number.
     """
-    rows = [
-        {k: ("" if v is None else str(v)) for k, v in r.items()} for r in rows
-    ]
+    rows = _table_rows(rows)
     if not rows:
         return ""
     extra = _varying(rows, _SPLIT_COLUMNS)

@@ -41,6 +41,7 @@ import math
 from pathlib import Path
 
 import jax
+import numpy as np
 
 from . import sharding
 
@@ -62,6 +63,34 @@ class ResourceError(ValueError, MemoryError):
     A `MemoryError` (what it is) and a `ValueError` (so callers and the CLI
     that report bad input also report this one, in one line).
     """
+
+
+def _count(name: str, value) -> int:
+    """`value` as an int >= 1, else ValueError naming `name`."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise ValueError(f"{name}={value!r} must be an integer >= 1")
+    if value < 1:
+        raise ValueError(f"{name}={value} must be >= 1")
+    return int(value)
+
+
+def _check_sizes(config, batch, map_shape, n_maps, devices):
+    """The sizes of `estimate_plan_bytes`, checked: (batch, (h, w), ...)."""
+    from .planner import PlannerConfig  # planner imports this module
+
+    if not isinstance(config, PlannerConfig):
+        raise ValueError(f"config={config!r:.60} must be a PlannerConfig")
+    if not isinstance(map_shape, tuple | list) or len(map_shape) != 2:
+        raise ValueError(
+            f"map_shape={map_shape!r} must be a pair (H, W) of integers >= 1"
+        )
+    h, w = (_count(f"map_shape[{i}]", v) for i, v in enumerate(map_shape))
+    return (
+        _count("batch", batch),
+        (h, w),
+        _count("n_maps", n_maps),
+        _count("devices", devices),
+    )
 
 
 def _gib(n: float) -> str:
@@ -88,7 +117,15 @@ def estimate_plan_bytes(
 
     Returns:
       A conservative estimate in bytes.
+
+    Raises:
+      ValueError: naming the argument for a config that is not a
+        `PlannerConfig`, a map_shape that is not (H, W), or a batch,
+        n_maps, devices, H or W that is not an integer >= 1.
     """
+    batch, map_shape, n_maps, devices = _check_sizes(
+        config, batch, map_shape, n_maps, devices
+    )
     n, k, c = config.n_nodes, config.k_max, config.candidates
     word = 4
     if config.uses_grid:
@@ -210,6 +247,7 @@ def check_plan_memory(
 
     Raises:
       ResourceError: with the estimate and the available memory.
+      ValueError: for bad sizes, as `estimate_plan_bytes`.
     """
     estimate = estimate_plan_bytes(config, batch, map_shape, n_maps, devices)
     if available is None:

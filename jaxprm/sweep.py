@@ -158,8 +158,10 @@ _OWN_CONFIG_FIELDS = ("n_nodes", "k_max", "method", "heuristic")
 class SweepSpec:
     """What a sweep runs. Lists are grids: the sweep is their product.
 
-    Paths are relative to the working directory. Every field is also a key
-    of a sweep YAML file (`load_sweep_yaml`).
+    Each grid (maps, methods, nodes, k, seeds, heuristics and the traced
+    parameters) names a value once: a repeated one would repeat rows, so
+    it raises ValueError. Paths are relative to the working directory.
+    Every field is also a key of a sweep YAML file (`load_sweep_yaml`).
 
     Attributes:
       maps: map files (anything `load_map` reads). May be empty with
@@ -240,8 +242,6 @@ class SweepSpec:
             self.seeds = tuple(range(int(self.seeds)))
         else:
             self.seeds = _int_list("seeds", self.seeds, lo=0, hi=2**32 - 1)
-        if len(set(self.seeds)) != len(self.seeds):
-            raise ValueError(f"seeds={list(self.seeds)} has duplicates")
         self.base_seed = _int("base_seed", self.base_seed, 0, 2**32 - 1)
         for name in TRACED:
             setattr(
@@ -253,6 +253,13 @@ class SweepSpec:
                     allow_none=name == "corridor_width",
                 ),
             )
+        # A repeated grid value repeats rows: same inputs, same row_id, and a
+        # results file that fails its own validation. (Repeated problems are
+        # distinct rows: they are labelled by position.)
+        for name in ("maps", "methods", "heuristics", "nodes", "k", "seeds"):
+            _no_duplicates(name, getattr(self, name))
+        for name in TRACED:
+            _no_duplicates(name, getattr(self, name))
         self.pairs_px = _pairs("pairs_px", self.pairs_px)
         self.pairs_world = _pairs("pairs_world", self.pairs_world)
         if self.scen is not None:
@@ -373,6 +380,19 @@ class SweepSpec:
                 v = [list(x) if isinstance(x, tuple) else x for x in v]
             out[f.name] = v
         return out
+
+
+def _no_duplicates(name, values) -> None:
+    """Raises ValueError naming `name` and the first value given twice."""
+    seen = set()
+    for v in values:
+        # 0.0 == -0.0 and 1 == 1.0: one value, whatever its spelling.
+        if v in seen:
+            raise ValueError(
+                f"{name}={list(values)} repeats {v!r}; each value of a grid "
+                "must be given once"
+            )
+        seen.add(v)
 
 
 def _str_list(name, value) -> tuple[str, ...]:

@@ -1,5 +1,7 @@
 """The memory guard: estimates, the refusal and where it is wired in."""
 
+import re
+
 import jax
 import numpy as np
 import pytest
@@ -76,6 +78,48 @@ def test_a_chunked_batch_holds_one_chunk():
         est(chunked, 256, WAREHOUSE) - est(chunked, 128, WAREHOUSE)
     )
     assert est(chunked, 8, WAREHOUSE, devices=4) == est(whole, 8, WAREHOUSE)
+
+
+@pytest.mark.parametrize(
+    ("args", "kwargs", "message"),
+    [
+        ((4, (-100000, 100000)), {}, "map_shape[0]=-100000 must be >= 1"),
+        ((4, (32, 0)), {}, "map_shape[1]=0 must be >= 1"),
+        ((4, (32.0, 32)), {}, "map_shape[0]=32.0 must be an integer >= 1"),
+        ((4, 32), {}, "map_shape=32 must be a pair (H, W) of integers >= 1"),
+        ((4, (32, 32, 1)), {}, "map_shape=(32, 32, 1) must be a pair (H, W)"),
+        ((-5, (32, 32)), {}, "batch=-5 must be >= 1"),
+        ((0, (32, 32)), {}, "batch=0 must be >= 1"),
+        ((2.5, (32, 32)), {}, "batch=2.5 must be an integer >= 1"),
+        ((True, (32, 32)), {}, "batch=True must be an integer >= 1"),
+        ((4, (32, 32)), {"n_maps": -3}, "n_maps=-3 must be >= 1"),
+        ((4, (32, 32)), {"n_maps": 0}, "n_maps=0 must be >= 1"),
+        ((4, (32, 32)), {"devices": 0}, "devices=0 must be >= 1"),
+        ((4, (32, 32)), {"devices": 1.0}, "devices=1.0 must be an integer"),
+    ],
+)
+def test_estimate_refuses_bad_sizes(args, kwargs, message):
+    config = PlannerConfig(n_nodes=128, k_max=8)
+    for fn in (resources.estimate_plan_bytes, resources.check_plan_memory):
+        with pytest.raises(ValueError, match=re.escape(message)):
+            fn(config, *args, **kwargs)
+
+
+def test_estimate_refuses_a_config_that_is_not_a_planner_config():
+    for config in (None, {"n_nodes": 128, "k_max": 8}):
+        with pytest.raises(
+            ValueError,
+            match=re.escape(f"config={config!r} must be a PlannerConfig"),
+        ):
+            resources.estimate_plan_bytes(config, 4, (32, 32))
+
+
+def test_estimate_takes_numpy_integers_and_a_list_shape():
+    config = PlannerConfig(n_nodes=128, k_max=8)
+    est = resources.estimate_plan_bytes
+    ref = est(config, 4, (32, 32), 2, 2)
+    assert ref > 0
+    assert est(config, np.int64(4), [np.int32(32), 32], np.int8(2), 2) == ref
 
 
 def test_plan_batch_refuses_before_tracing():

@@ -344,6 +344,120 @@ def test_trimmed_stats_and_table_by_hand():
     assert table[4].startswith("| prm | 0.5 | 64 | 6 | 4 | 4/4 (100%) |")
 
 
+def test_trimmed_stats_nan_propagates_and_input_is_1d():
+    # NaN has no rank: it is not trimmed as the maximum, it propagates.
+    for values in ([1.0, 2.0, 3.0, math.nan], [1.0, math.nan, 3.0]):
+        assert all(math.isnan(v) for v in report.trimmed_stats(values))
+    assert all(map(math.isnan, report.trimmed_stats(np.array([math.nan]))))
+    # Infinities are ordinary extremes: trimmed.
+    inf = math.inf
+    assert report.trimmed_stats([-inf, 1.0, 3.0, inf]) == (2.0, math.sqrt(2))
+    assert report.trimmed_stats(np.array([3.0, 1.0, 2.0, 10.0])) == (
+        2.5,
+        math.sqrt(0.5),
+    )
+    for values, shape in (
+        ([[1, 9], [2, 3]], "(2, 2)"),
+        (None, "()"),
+        (3.0, "()"),
+    ):
+        with pytest.raises(
+            ValueError,
+            match=re.escape(
+                f"values={values!r} must be 1-D (a sequence of numbers), "
+                f"got shape {shape}"
+            ),
+        ):
+            report.trimmed_stats(values)
+
+
+_ROW = {
+    "method": "astar_prm",
+    "n_nodes": 128,
+    "k": 8,
+    "length": 10.0,
+    "raw_length": 12.0,
+    "time_per_plan_s": 0.01,
+    "smoothness": 0.5,
+    "explored_nodes": 50,
+}
+_ALL_OK = (
+    "| astar_prm | 128 | 8 | 2 | 2/2 (100%) | 10.0 ± 0.0 | 12.0 ± 0.0 "
+    "| 10.00 ± 0.00 | 0.500 ± 0.000 | 50 ± 0 |"
+)
+_NONE_OK = (
+    "| astar_prm | 128 | 8 | 2 | 0/2 (0%) | — | — | 10.00 ± 0.00 | — | 50 ± 0 |"
+)
+
+
+@pytest.mark.parametrize(
+    "success", [1, 1.0, True, np.True_, np.float32(1), "1", "1.0", "True"]
+)
+def test_summary_table_success_as_number_bool_or_text(success):
+    rows = [dict(_ROW, success=success)] * 2
+    assert report.summary_table(rows).splitlines()[2] == _ALL_OK
+
+
+@pytest.mark.parametrize(
+    "success", [0, 0.0, False, np.False_, "0", "0.0", "false", "False"]
+)
+def test_summary_table_failure_as_number_bool_or_text(success):
+    rows = [dict(_ROW, success=success)] * 2
+    assert report.summary_table(rows).splitlines()[2] == _NONE_OK
+
+
+def test_summary_table_integral_float_counts_are_integers():
+    rows = [dict(_ROW, success=1, n_nodes=128.0, k="8.0")] + [
+        dict(_ROW, success="1", n_nodes="128", k=np.int64(8))
+    ]
+    # One group, shown as integers.
+    assert report.summary_table(rows).splitlines()[2:] == [_ALL_OK]
+
+
+def test_summary_table_nan_metric_is_shown_not_hidden():
+    rows = [dict(_ROW, success=1), dict(_ROW, success=1, smoothness="nan")]
+    assert report.summary_table(rows).splitlines()[2] == (
+        "| astar_prm | 128 | 8 | 2 | 2/2 (100%) | 10.0 ± 0.0 | 12.0 ± 0.0 "
+        "| 10.00 ± 0.00 | nan | 50 ± 0 |"
+    )
+
+
+def test_summary_table_split_column_missing_from_some_rows():
+    rows = [dict(_ROW, success=1), dict(_ROW, success=1, radius=0.3)]
+    table = report.summary_table(rows).splitlines()
+    assert table[2].startswith("| astar_prm | 0.3 | 128 | 8 | 1 |")
+    assert table[3].startswith("| astar_prm |  | 128 | 8 | 1 |")
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"success": "yes"}, "rows[1]: success='yes' must be 1 or 0"),
+        ({"success": 2}, "rows[1]: success=2 must be 1 or 0"),
+        ({"success": None}, "rows[1]: success=None must be 1 or 0"),
+        ({"success": math.nan}, "rows[1]: success=nan must be 1 or 0"),
+        ({"n_nodes": 128.5}, "rows[1]: n_nodes=128.5 must be an integer"),
+        ({"n_nodes": "x"}, "rows[1]: n_nodes='x' must be an integer"),
+        ({"k": True}, "rows[1]: k=True must be an integer"),
+        ({"length": "abc"}, "rows[1]: length='abc' must be a number"),
+    ],
+)
+def test_summary_table_bad_values_name_row_and_column(change, message):
+    rows = [dict(_ROW, success=1), {**_ROW, "success": 1, **change}]
+    with pytest.raises(ValueError, match=re.escape(message)):
+        report.summary_table(rows)
+
+
+def test_summary_table_missing_column_is_named():
+    rows = [dict(_ROW, success=1), dict(_ROW, success=1)]
+    del rows[1]["length"]
+    with pytest.raises(
+        ValueError,
+        match=re.escape("rows[1] has no column(s) ['length']; summary_table"),
+    ):
+        report.summary_table(rows)
+
+
 SCEN = (
     "version 1\n"
     "0\tmaps/room.map\t32\t24\t3\t20\t28\t3\t31.04163055\n"
@@ -547,3 +661,85 @@ def test_yaml_spec_and_errors(work, tmp_path, capsys):
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 2 and all(e.startswith("jaxprm: error: ") for e in err)
     assert "valid methods" in err[1]
+
+
+@pytest.mark.parametrize(
+    ("key", "values", "message"),
+    [
+        (
+            "maps",
+            ["a.map", "./a.map"],
+            "maps=['a.map', 'a.map'] repeats 'a.map'",
+        ),
+        (
+            "methods",
+            ["prm", "lazy-prm", "prm"],
+            "methods=['prm', 'lazy-prm', 'prm'] repeats 'prm'",
+        ),
+        (
+            "heuristics",
+            ["manhattan"] * 2,
+            "heuristics=['manhattan', 'manhattan'] repeats 'manhattan'",
+        ),
+        ("nodes", [16, 32, 16], "nodes=[16, 32, 16] repeats 16"),
+        ("k", [4, 4], "k=[4, 4] repeats 4"),
+        ("seeds", [3, 5, 3], "seeds=[3, 5, 3] repeats 3"),
+        ("radius", [0.25, 0.25], "radius=[0.25, 0.25] repeats 0.25"),
+        ("eta", [1, 1.0], "eta=[1.0, 1.0] repeats 1.0"),
+        ("mu", [0.0, -0.0], "mu=[0.0, -0.0] repeats -0.0"),
+        (
+            "corridor_fraction",
+            [0.5, 0.7, 0.5],
+            "corridor_fraction=[0.5, 0.7, 0.5] repeats 0.5",
+        ),
+        (
+            "corridor_width",
+            [None, 2.0, None],
+            "corridor_width=[None, 2.0, None] repeats None",
+        ),
+        ("score_weight", [0.5, 0.5], "score_weight=[0.5, 0.5] repeats 0.5"),
+    ],
+)
+def test_repeated_grid_values_are_refused(key, values, message):
+    # A repeated value would plan the same row twice, and the sweep's own
+    # results file would then fail validation ("line 3 repeats the row").
+    with pytest.raises(ValueError) as info:
+        sweep.SweepSpec(**{"maps": ["a.map"], "out": "out", key: values})
+    assert str(info.value) == (
+        f"{message}; each value of a grid must be given once"
+    )
+
+
+def test_repeated_grid_values_are_refused_in_yaml_and_cli(tmp_path, capsys):
+    path = tmp_path / "s.yaml"
+    path.write_text("maps: [a.map]\nnodes: [16, 16]\nout: out\n")
+    with pytest.raises(
+        ValueError,
+        match=re.escape(f"{path}: nodes=[16, 16] repeats 16; each value"),
+    ):
+        sweep.load_sweep_yaml(path)
+    args = ["--map", "a.map", "--radius", "0.25", "0.25", "--out", "o"]
+    assert sweep.main([*args, "--no-progress"]) == 2
+    assert capsys.readouterr().err == (
+        "jaxprm: error: radius=[0.25, 0.25] repeats 0.25; each value of a "
+        "grid must be given once\n"
+    )
+
+
+def test_distinct_grid_values_give_distinct_rows(tmp_path):
+    # The F8 sweep, without the repeat: every row has its own row_id.
+    save_movingai_map(np.zeros((12, 12), bool), tmp_path / "tiny.map")
+    spec = sweep.SweepSpec(
+        maps=[str(tmp_path / "tiny.map")],
+        methods=["astar-prm"],
+        nodes=[16, 32],
+        k=[4],
+        seeds=2,
+        radius=[0.25, 0.0, 0.5],
+        pairs_world=[[1.5, 1.5, 10.5, 10.5]] * 2,  # positions label them
+        out=str(tmp_path / "out"),
+    )
+    spec.check()
+    rows = [r for g in sweep.build_groups(spec) for r in g.rows]
+    assert len(rows) == 2 * 2 * 3 * 2
+    assert len({r["row_id"] for r in rows}) == len(rows)
