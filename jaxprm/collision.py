@@ -41,7 +41,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .maps import GridMap
+from .maps import GridMap, check_points, check_single_map, concrete_array
 from .search import _compact
 
 _HALF_DIAGONAL = math.sqrt(2.0) / 2.0
@@ -242,6 +242,28 @@ def _bound_cells(grid_map, field, u, v, window):
     )
 
 
+def check_radius(radius) -> None:
+    """Raises ValueError for a concrete radius that is negative or not
+    finite; a traced one is the caller's to validate."""
+    value = concrete_array(radius)
+    if value is None:
+        return
+    good = np.isfinite(value) & (value >= 0)
+    if not np.all(good):
+        shown = value.reshape(-1)[np.argmin(good.reshape(-1))]
+        raise ValueError(f"radius={shown:g} must be finite and >= 0")
+
+
+def _check_query(api: str, grid_map, window, radius=None) -> None:
+    """Raises ValueError for a batched map, a window below 1 or a concrete
+    radius that is negative or not finite."""
+    check_single_map(grid_map, api)
+    if not isinstance(window, int | np.integer) or window < 1:
+        raise ValueError(f"window={window!r} must be an int >= 1")
+    if radius is not None:
+        check_radius(radius)
+
+
 def clearance_lower_bound(
     grid_map: GridMap,
     xy: jax.Array,
@@ -263,7 +285,12 @@ def clearance_lower_bound(
     Returns:
       [...] float32 metres, at most the true distance (0 inside obstacles
       or off the map, never above the truth).
+
+    Raises:
+      ValueError: for a batched map, xy not [..., 2] or a window below 1.
     """
+    _check_query("clearance_lower_bound", grid_map, window)
+    check_points(xy, "xy")
     u, v = _uv(grid_map, xy)
     bound = _bound_cells(grid_map, _field_for(field, window), u, v, window)
     return jnp.maximum(bound, 0.0) * grid_map.resolution
@@ -288,9 +315,16 @@ def points_free(
 
     Returns:
       [...] bool.
+
+    Raises:
+      ValueError: for a batched map, xy not [..., 2], a window below 1 or
+        a concrete radius that is negative or not finite (a traced
+        negative radius counts as 0; a traced NaN certifies nothing).
     """
+    _check_query("points_free", grid_map, window, radius)
     bound = clearance_lower_bound(grid_map, xy, window, field=field)
     margin = _CELL_EPS * grid_map.resolution
+    radius = jnp.maximum(jnp.asarray(radius, jnp.float32), 0.0)
     return jnp.isfinite(xy).all(-1) & (bound > radius + margin)
 
 
@@ -330,7 +364,23 @@ def certify_segments(
     Returns:
       A `SegmentCheck`. `free` is never True for a segment whose swept disk
       touches an obstacle or leaves the map.
+
+    Raises:
+      ValueError: for a batched map, starts and ends not both [E, 2] with
+        E >= 1, a window below 1 or a concrete radius that is negative or
+        not finite (a traced negative radius counts as 0; a traced NaN
+        certifies nothing).
     """
+    _check_query("certify_segments", grid_map, window, radius)
+    if np.ndim(starts) != 2 or np.shape(starts) != np.shape(ends):
+        raise ValueError(
+            f"starts and ends must both be [E, 2], got {np.shape(starts)} "
+            f"and {np.shape(ends)}"
+        )
+    check_points(starts, "starts")
+    if np.shape(starts)[0] < 1:
+        raise ValueError("certify_segments needs at least one segment")
+    starts, ends = jnp.asarray(starts), jnp.asarray(ends)
     e = starts.shape[0]
     if buffer_size is None:
         buffer_size = e
@@ -338,7 +388,8 @@ def certify_segments(
     if active is None:
         active = jnp.ones((e,), bool)
     field = _field_for(field, window)
-    r = jnp.asarray(radius, jnp.float32) / grid_map.resolution
+    r = jnp.maximum(jnp.asarray(radius, jnp.float32), 0.0)
+    r = r / grid_map.resolution
     # Both ends at once: row 0 the starts, row 1 the ends.
     u, v = _uv(grid_map, jnp.stack([starts, ends]))
     d_u, d_v = u[1] - u[0], v[1] - v[0]

@@ -47,8 +47,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .collision import PATH_EXACT_CHUNK, certify_segments
-from .maps import GridMap, bilinear_cell, safe_norm, signed_distance_field
+from .collision import PATH_EXACT_CHUNK, certify_segments, check_radius
+from .maps import (
+    GridMap,
+    bilinear_cell,
+    check_points,
+    concrete_array,
+    safe_norm,
+    signed_distance_field,
+)
 from .smoothing import (
     DEFAULT_SOFTNESS,
     DEFAULT_TEMPERATURE,
@@ -56,7 +63,6 @@ from .smoothing import (
     SmoothingWeights,
     SmoothResult,
     _check_waypoints,
-    _concrete,
     _cost,
     _minimise,
     check_cost_parameters,
@@ -402,6 +408,7 @@ def window_occupancy(timed: TimedMap, t0: float, t1: float) -> np.ndarray:
     Returns:
       [H, W] bool occupancy.
     """
+    _check_timed_map(timed)
     if not t0 <= t1:
         raise ValueError(f"window [{t0}, {t1}] is empty")
     _check_times("window time", [t0, t1])
@@ -434,9 +441,10 @@ def window_occupancy(timed: TimedMap, t0: float, t1: float) -> np.ndarray:
 
 def window_map(timed: TimedMap, t0: float, t1: float) -> GridMap:
     """`window_occupancy` as a `GridMap` with its distance field."""
+    occupancy = window_occupancy(timed, t0, t1)
     base = timed.base
     return GridMap.from_occupancy(
-        window_occupancy(timed, t0, t1),
+        occupancy,
         float(base.resolution),
         tuple(np.asarray(base.origin, np.float64)),
     )
@@ -500,7 +508,12 @@ def timed_distance(timed: TimedMap, xy, t) -> jax.Array:
 
     Returns:
       [...] float32 metres.
+
+    Raises:
+      ValueError: for timed not a `TimedMap` or xy not [..., 2].
     """
+    _check_timed_map(timed)
+    check_points(xy, "xy")
     xy = jnp.asarray(xy, jnp.float32)
     t = jnp.broadcast_to(jnp.asarray(t, jnp.float32), xy.shape[:-1])
     frame = frame_index(timed, t)
@@ -565,7 +578,7 @@ def time_trajectory(waypoints: jax.Array, count, speed, t0=0.0) -> jax.Array:
         raise ValueError(
             f"waypoints must have shape [M, 2] with M >= 1, got {shape}"
         )
-    concrete = _concrete(speed)
+    concrete = concrete_array(speed)
     if concrete is not None and not (
         concrete.shape == () and math.isfinite(concrete) and concrete > 0
     ):
@@ -705,6 +718,10 @@ def check_timed(
       `TimedCheck`; `ok` is never True for a trajectory that comes within
       `radius` of an obstacle at the moment it passes (nor for one whose
       times decrease, are not finite or lie beyond +-`MAX_TIME_S`).
+
+    Raises:
+      ValueError: for a concrete radius that is negative or not finite,
+        waypoints not [M, 2] or times not [M].
     """
     waypoints = jnp.asarray(waypoints)
     times = jnp.asarray(times)
@@ -713,10 +730,12 @@ def check_timed(
     m = waypoints.shape[0]
     if times.shape != (m,):
         raise ValueError(f"times has shape {times.shape}, expected [{m}]")
+    check_radius(radius)
     q = jnp.asarray(waypoints, jnp.float32)
     times = jnp.asarray(times, jnp.float32)
     count = jnp.clip(jnp.asarray(count, jnp.int32), 1, m)
-    radius = jnp.asarray(radius, jnp.float32)
+    # A traced negative radius counts as 0 (NaN certifies nothing).
+    radius = jnp.maximum(jnp.asarray(radius, jnp.float32), 0.0)
     q0, q1 = q[:-1], q[1:]
     s0, s1 = times[:-1], times[1:]
     valid = jnp.arange(m - 1) < count - 1

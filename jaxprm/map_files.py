@@ -481,12 +481,18 @@ def save_movingai_map(occupancy, path) -> Path:
 # Validation helpers.
 
 
-def _existing_file(path) -> Path:
+def file_path(path, what: str) -> Path:
+    """`path` as a Path; ValueError naming `what` for a non-path."""
     if not isinstance(path, str | os.PathLike) or isinstance(path, bytes):
         raise ValueError(
-            f"map path must be a str or os.PathLike, got {type(path).__name__}"
+            f"{what} path must be a str or os.PathLike, got "
+            f"{type(path).__name__}"
         )
-    path = Path(os.fspath(path))
+    return Path(os.fspath(path))
+
+
+def _existing_file(path) -> Path:
+    path = file_path(path, "map")
     if not path.exists():
         raise FileNotFoundError(f"{path}: map file not found")
     if not path.is_file():

@@ -252,6 +252,41 @@ def signed_distance_field(occupancy: jax.Array) -> jax.Array:
     return jnp.where(occupancy, -neg, pos)
 
 
+def check_single_map(grid_map, api: str) -> None:
+    """Raises ValueError unless `grid_map` is one unbatched `GridMap`.
+
+    api: the function's name, for the message.
+    """
+    if not isinstance(grid_map, GridMap):
+        raise ValueError(
+            f"{api} needs a GridMap, got {type(grid_map).__name__}"
+        )
+    if grid_map.batch_shape:
+        raise ValueError(
+            f"{api} needs a single (unbatched) GridMap, got batch shape "
+            f"{grid_map.batch_shape} (vmap over the maps instead)"
+        )
+
+
+def check_points(xy, name: str) -> None:
+    """Raises ValueError unless `xy` has shape [..., 2] (x, y pairs)."""
+    shape = np.shape(xy)
+    if len(shape) == 0 or shape[-1] != 2:
+        raise ValueError(f"{name} must have shape [..., 2], got {shape}")
+
+
+def concrete_array(value, dtype=np.float64) -> np.ndarray | None:
+    """`value` as a numpy array (of `dtype`; None keeps its own), or None
+    while it is traced."""
+    try:
+        return np.asarray(value, dtype)
+    except (
+        jax.errors.TracerArrayConversionError,
+        jax.errors.ConcretizationTypeError,
+    ):
+        return None
+
+
 def pixel_to_world(grid_map: GridMap, pixels) -> jax.Array:
     """World coordinates (metres) of cell centres.
 
@@ -261,7 +296,12 @@ def pixel_to_world(grid_map: GridMap, pixels) -> jax.Array:
 
     Returns:
       [..., 2] world (x, y), float32 (float64 for float64 input under x64).
+
+    Raises:
+      ValueError: for a batched map or pixels not [..., 2].
     """
+    check_single_map(grid_map, "pixel_to_world")
+    check_points(pixels, "pixels")
     p = _as_float(pixels)
     h = grid_map.occupancy.shape[-2]
     res = grid_map.resolution
@@ -282,7 +322,12 @@ def world_to_pixel(grid_map: GridMap, xy) -> jax.Array:
     Returns:
       [..., 2] (column, row) from the top-left, float32 (float64 for
       float64 input under x64).
+
+    Raises:
+      ValueError: for a batched map or xy not [..., 2].
     """
+    check_single_map(grid_map, "world_to_pixel")
+    check_points(xy, "xy")
     p = _as_float(xy)
     h = grid_map.occupancy.shape[-2]
     res = grid_map.resolution
@@ -347,7 +392,12 @@ def sdf_at(grid_map: GridMap, xy) -> jax.Array:
 
     Returns:
       [...] float32 distance-field value in metres.
+
+    Raises:
+      ValueError: for a batched map or xy not [..., 2].
     """
+    check_single_map(grid_map, "sdf_at")
+    check_points(xy, "xy")
     h, w = grid_map.shape
     i0, frac, excess = bilinear_cell(grid_map, xy)
     col0, row0 = i0[..., 0], i0[..., 1]

@@ -46,7 +46,15 @@ class PathMetrics(NamedTuple):
     curvature_ok: jax.Array  # [], bool, max_curvature < max_curvature_per_m
 
 
-def _check_path(points: jax.Array, count) -> None:
+def as_path(points, count) -> jax.Array:
+    """`points` as a float array (float32 at least), checked.
+
+    Raises:
+      ValueError: for points not [P, 2] with P >= 1 or a count that is
+        not a scalar.
+    """
+    points = jnp.asarray(points)
+    points = points.astype(jnp.promote_types(points.dtype, jnp.float32))
     if points.ndim != 2 or points.shape[-1] != 2 or points.shape[0] < 1:
         raise ValueError(
             f"points must have shape [P, 2] with P >= 1, got {points.shape}"
@@ -55,6 +63,7 @@ def _check_path(points: jax.Array, count) -> None:
         raise ValueError(
             f"count must be a scalar, got shape {jnp.shape(count)}"
         )
+    return points
 
 
 def _clean(points: jax.Array, count) -> tuple[jax.Array, jax.Array]:
@@ -69,7 +78,7 @@ def _clean(points: jax.Array, count) -> tuple[jax.Array, jax.Array]:
       i >= count (zeros everywhere when count <= 0), count [] int32 clipped
       to [0, P].
     """
-    _check_path(points, count)
+    points = as_path(points, count)
     p = points.shape[0]
     count = jnp.clip(jnp.asarray(count, jnp.int32), 0, p)
     last = points[jnp.maximum(count - 1, 0)]

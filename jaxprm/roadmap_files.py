@@ -20,6 +20,7 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
+from .map_files import file_path
 from .roadmap import Roadmap
 
 FORMAT = "jaxprm-roadmap-1"
@@ -113,7 +114,7 @@ def save_roadmap(path, roadmap: Roadmap) -> Path:
     problem = _check_arrays(arrays)
     if problem is not None:
         raise ValueError(f"not a roadmap: {problem}")
-    path = Path(path)
+    path = file_path(path, "roadmap")
     buf = io.BytesIO()
     np.savez(
         buf,
@@ -148,7 +149,7 @@ def load_roadmap(path) -> Roadmap:
         format (unreadable, truncated, another format or version, changed
         since it was written, or arrays of the wrong dtype or shape).
     """
-    path = Path(path)
+    path = file_path(path, "roadmap")
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such roadmap file")
 

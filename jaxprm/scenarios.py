@@ -34,6 +34,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .map_files import file_path
 from .maps import GridMap
 
 
@@ -84,7 +85,7 @@ def load_scenarios(path) -> list[Scenario]:
       >>> load_scenarios(p)[0].goal_px
       (3, 2)
     """
-    path = Path(path)
+    path = file_path(path, "scenario")
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such scenario file")
     try:

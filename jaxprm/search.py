@@ -48,6 +48,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .maps import concrete_array
+
 
 def _cumsum(x: jax.Array) -> jax.Array:
     """Inclusive prefix sum of a 1-D int32 array of small counts.
@@ -264,6 +266,55 @@ def _in_edge_layer(first, n_in, edge_orig, edge_weight, layer, width, e):
     return edge_orig[at], edge_weight[at]
 
 
+def _check_node(name: str, node, n: int) -> None:
+    """Raises ValueError for a concrete node index outside [0, n)."""
+    value = concrete_array(node, None)
+    if value is None:
+        return
+    if value.shape != () or not np.issubdtype(value.dtype, np.integer):
+        raise ValueError(f"{name}={node!r} must be an integer node index")
+    if not 0 <= int(value) < n:
+        raise ValueError(f"{name}={int(value)} must be in [0, {n})")
+
+
+def _check_per_node(name: str, values, n: int) -> None:
+    if values is not None and np.shape(values) != (n,):
+        raise ValueError(
+            f"{name} must have shape [{n}] (one per node), got "
+            f"{np.shape(values)}"
+        )
+
+
+def _check_relax_inputs(nbr, weight, source, target, eta, max_sweeps, per_node):
+    """Raises ValueError for inputs `relax` cannot search (concrete values
+    are checked; traced ones are the caller's to validate)."""
+    if np.ndim(nbr) != 2 or np.shape(weight) != np.shape(nbr):
+        raise ValueError(
+            f"nbr and weight must both be [N, K], got {np.shape(nbr)} and "
+            f"{np.shape(weight)}"
+        )
+    n = np.shape(nbr)[0]
+    _check_node("source", source, n)
+    _check_node("target", target, n)
+    for name, values in per_node.items():
+        _check_per_node(name, values, n)
+    if max_sweeps is not None and (
+        not isinstance(max_sweeps, int | np.integer) or max_sweeps < 1
+    ):
+        raise ValueError(f"max_sweeps={max_sweeps!r} must be an int >= 1")
+    w, table = concrete_array(weight), concrete_array(nbr, None)
+    if w is not None and table is not None:
+        bad = (table < n) & (np.isnan(w) | (w <= 0))
+        if np.any(bad):
+            shown = w.reshape(-1)[np.argmax(bad.reshape(-1))]
+            raise ValueError(f"weight={shown:g} must be > 0 (inf: no edge)")
+    e = concrete_array(eta)
+    if e is not None and not np.all(np.isfinite(e) & (e >= 1)):
+        raise ValueError(
+            f"eta={float(np.ravel(e)[0]):g} must be finite and >= 1"
+        )
+
+
 def relax(
     nbr: jax.Array,
     weight: jax.Array,
@@ -312,7 +363,22 @@ def relax(
       other, but a chain through three or more can cycle, which
       `extract_path` reports as overflow. The planner's edges are at least
       1e-3 cell long, so this needs costs above about 1.7e4 cells.
+
+    Raises:
+      ValueError: for nbr and weight not both [N, K], a concrete source or
+        target outside [0, N), heuristic, priority or g_init not [N], a
+        concrete weight that is NaN or <= 0 or a concrete eta below 1.
     """
+    _check_relax_inputs(
+        nbr,
+        weight,
+        source,
+        target,
+        eta,
+        max_sweeps,
+        dict(heuristic=heuristic, priority=priority, g_init=g_init),
+    )
+    nbr, weight = jnp.asarray(nbr), jnp.asarray(weight)
     n, k = nbr.shape
     if max_sweeps is None:
         max_sweeps = max(n - 1, 1)
@@ -490,8 +556,19 @@ def extract_path(
     Returns:
       `Path` from source to target; count 0 when the target is not reached
       or the path is longer than P (then `overflow` is set).
+
+    Raises:
+      ValueError: for parent not [N], a concrete source or target outside
+        [0, N) or a capacity below 1.
     """
-    n = parent.shape[0]
+    if np.ndim(parent) != 1:
+        raise ValueError(f"parent must be [N], got shape {np.shape(parent)}")
+    n = np.shape(parent)[0]
+    _check_node("source", source, n)
+    _check_node("target", target, n)
+    if not isinstance(capacity, int | np.integer) or capacity < 1:
+        raise ValueError(f"capacity={capacity!r} must be an int >= 1")
+    parent = jnp.asarray(parent, jnp.int32)
     parent_pad = jnp.concatenate([parent, jnp.array([n], jnp.int32)])
 
     def step(node, _):

@@ -80,8 +80,15 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from .maps import GridMap, bilinear_cell, safe_norm, sdf_at
-from .metrics import MIN_SEGMENT_M, PathMetrics, path_metrics
+from .maps import (
+    GridMap,
+    bilinear_cell,
+    check_single_map,
+    concrete_array,
+    safe_norm,
+    sdf_at,
+)
+from .metrics import MIN_SEGMENT_M, PathMetrics, as_path, path_metrics
 
 # Temperature (1/m) of the log-sum-exp smooth maximum of 1/d_eff.
 DEFAULT_TEMPERATURE = 0.1
@@ -147,17 +154,6 @@ def _check_waypoints(waypoints) -> None:
         raise ValueError(f"waypoints needs M >= 2 points, got M={shape[0]}")
 
 
-def _concrete(value):
-    """`value` as a float64 numpy array, or None while it is traced."""
-    try:
-        return np.asarray(value, np.float64)
-    except (
-        jax.errors.TracerArrayConversionError,
-        jax.errors.ConcretizationTypeError,
-    ):
-        return None
-
-
 def check_cost_parameters(weights, radius, temperature, softness) -> None:
     """Raises ValueError for a concrete cost parameter out of range.
 
@@ -178,7 +174,7 @@ def check_cost_parameters(weights, radius, temperature, softness) -> None:
         ("softness", softness, True),
     ]  # fmt: skip
     for name, value, positive in named:
-        arr = _concrete(value)
+        arr = concrete_array(value)
         if arr is None:
             continue
         bad = ~np.isfinite(arr) | ((arr <= 0) if positive else (arr < 0))
@@ -188,18 +184,6 @@ def check_cost_parameters(weights, radius, temperature, softness) -> None:
                 f"{name}={shown:g} must be finite and "
                 f"{'> 0' if positive else '>= 0'}"
             )
-
-
-def _check_single_map(grid_map) -> None:
-    if not isinstance(grid_map, GridMap):
-        raise ValueError(
-            f"grid_map must be a GridMap, got {type(grid_map).__name__}"
-        )
-    if grid_map.batch_shape:
-        raise ValueError(
-            f"grid_map must be a single map, got batch shape "
-            f"{grid_map.batch_shape} (vmap over the maps instead)"
-        )
 
 
 def _corner_table(grid_map: GridMap, dtype) -> jax.Array:
@@ -319,7 +303,7 @@ def trajectory_cost(
       6.0
     """
     _check_waypoints(waypoints)
-    _check_single_map(grid_map)
+    check_single_map(grid_map, "trajectory_cost")
     check_cost_parameters(weights, radius, temperature, softness)
     dtype = jnp.result_type(waypoints, grid_map.sdf, jnp.float32)
     q = jnp.asarray(waypoints, dtype)
@@ -432,7 +416,7 @@ def smooth_path(
       True
     """
     _check_waypoints(waypoints)
-    _check_single_map(grid_map)
+    check_single_map(grid_map, "smooth_path")
     check_cost_parameters(weights, radius, temperature, softness)
     if steps < 0:
         raise ValueError(f"steps={steps} must be >= 0")
@@ -516,17 +500,11 @@ def _minimise(waypoints, cost, optimizer, steps: int) -> SmoothResult:
     )
 
 
-def _check_path(points: jax.Array, count, num_waypoints: int) -> None:
-    if points.ndim != 2 or points.shape[-1] != 2 or points.shape[0] < 1:
-        raise ValueError(
-            f"points must have shape [P, 2] with P >= 1, got {points.shape}"
-        )
-    if jnp.ndim(count) != 0:
-        raise ValueError(
-            f"count must be a scalar, got shape {jnp.shape(count)}"
-        )
+def _check_path(points, count, num_waypoints: int) -> jax.Array:
+    """`metrics.as_path(points, count)`, with M >= 2 checked."""
     if num_waypoints < 2:
         raise ValueError(f"num_waypoints={num_waypoints} must be >= 2")
+    return as_path(points, count)
 
 
 def _clean(points: jax.Array, count):
@@ -545,7 +523,7 @@ def _arc_lengths(points, count, num_waypoints: int):
       (points [P, 2], count, segment lengths [P - 1] (0 for the padding),
       cumulative arc length at each vertex [P]).
     """
-    _check_path(points, count, num_waypoints)
+    points = _check_path(points, count, num_waypoints)
     pts, count = _clean(points, count)
     seg = safe_norm(pts[1:] - pts[:-1])
     cum = jnp.concatenate([jnp.zeros((1,), seg.dtype), jnp.cumsum(seg)])
@@ -720,7 +698,7 @@ def bspline_path(points: jax.Array, count, num_waypoints: int) -> jax.Array:
     Raises:
       ValueError: for points that are not [P, 2] or M < 2.
     """
-    _check_path(points, count, num_waypoints)
+    points = _check_path(points, count, num_waypoints)
     pts, count = _clean(points, count)
     straight = resample_path(pts, count, num_waypoints)
     p = pts.shape[0]

@@ -167,6 +167,26 @@ def test_off_map_and_nonfinite_points_are_not_free():
     assert not np.asarray(seg.free).any()
 
 
+def test_traced_negative_radius_is_zero_and_nan_certifies_nothing():
+    occ, m = make_map(4)
+    oracle = ObstacleOracle(occ, RES, ORIGIN)
+    rng = np.random.default_rng(4)
+    pts = jnp.asarray(rng.uniform([1.0, -2.0], [21.0, 13.0], (200, 2)))
+    inside = oracle.distance(np.asarray(pts)) == 0
+    assert inside.any()
+    free_at = jax.jit(lambda r: points_free(m, pts, r))
+    zero = np.asarray(free_at(0.0))
+    assert not zero[inside].any()
+    np.testing.assert_array_equal(np.asarray(free_at(-1.0)), zero)
+    assert not np.asarray(free_at(jnp.nan)).any()
+    ends = jnp.roll(pts, 1, axis=0)
+    segments_at = jax.jit(lambda r: certify_segments(m, pts, ends, r).free)
+    zero = np.asarray(segments_at(0.0))
+    assert zero.any() and not zero.all()
+    np.testing.assert_array_equal(np.asarray(segments_at(-3.0)), zero)
+    assert not np.asarray(segments_at(jnp.nan)).any()
+
+
 @settings(max_examples=25, deadline=None)
 @given(
     seed=st.integers(0, 10_000),

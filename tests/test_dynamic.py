@@ -314,7 +314,7 @@ def test_bad_input_raises():
             timed_trajectory_cost(jnp.zeros((3, 2)), tm, speed=1.0, **kw)
     with pytest.raises(ValueError, match="obstacles must be MovingObstacles"):
         timed_map(grid, None, [DISC])
-    with pytest.raises(ValueError, match="grid_map must be a single map"):
+    with pytest.raises(ValueError, match=r"needs a single \(unbatched\)"):
         trajectory_cost(
             jnp.zeros((3, 2)), jax.tree.map(lambda x: x[None], grid)
         )

@@ -591,6 +591,15 @@ def test_bspline_short_paths_are_straight():
     np.testing.assert_array_equal(one, np.tile([1.0, 1.0], (M_SPLINE, 1)))
 
 
+def test_integer_points_smooth_as_floats():
+    pts = jnp.array([[0, 0], [3, 0], [3, 4], [6, 4]])
+    as_float = pts.astype(jnp.float32)
+    for fn in (bspline_path, resample_path, resample_keeping_vertices):
+        np.testing.assert_array_equal(
+            np.asarray(fn(pts, 4, 9)), np.asarray(fn(as_float, 4, 9))
+        )
+
+
 def test_bspline_vmap_matches_loop():
     rng = np.random.default_rng(11)
     counts = np.array([2, 3, 5, PAD], np.int32)
