@@ -141,6 +141,13 @@ class PlannerConfig:
         then drop the colliding ones, as the paper's text orders it).
       n_candidates: candidate pool per node for Eq. 1 scoring (default
         2 K for A*-PRM, K for PRM).
+      medial_fraction: share of the N - 2 free nodes drawn from the
+        distance field's ridge (`sampling.medial_cells`: the middle of
+        doors, gaps and aisles with room for the robot), after the
+        corridor share and before the uniform one; any method. Default 0
+        (the paper's sampling). Narrow doors are found at a few hundred
+        nodes; paths through ridge nodes keep to the middle of aisles, so
+        they are longer before smoothing.
       neighbor_search: "auto" (default: the exact blocked search of
         `roadmap.dense_candidates`, its full-search fallback bounded by
         `full_search_rows`, the rest flagged), "dense" (the same,
@@ -194,6 +201,7 @@ class PlannerConfig:
     k_rule: str = "half"
     select: str = "free"
     n_candidates: int | None = None
+    medial_fraction: float = 0.0
     neighbor_search: str = "auto"
     grid_levels: int = 3
     grid_table: int | None = None
@@ -220,7 +228,7 @@ class PlannerConfig:
         object.__setattr__(self, "compiler_options", pairs)
         check_config(self)
         # numpy scalars become Python ones, so equal configs hash alike.
-        for name in ("edge_buffer", "pair_buffer"):
+        for name in ("edge_buffer", "pair_buffer", "medial_fraction"):
             object.__setattr__(self, name, float(getattr(self, name)))
         object.__setattr__(self, "keep_roadmap", bool(self.keep_roadmap))
 
@@ -345,6 +353,15 @@ def check_config(config: PlannerConfig) -> None:
             raise ValueError(f"{name}={value!r} must be a number in (0, 1]")
         if not 0.0 < value <= 1.0:
             raise ValueError(f"{name}={value!r} must be in (0, 1]")
+    value = config.medial_fraction
+    if not isinstance(value, numbers.Real) or isinstance(
+        value, bool | np.bool_
+    ):
+        raise ValueError(
+            f"medial_fraction={value!r} must be a number in [0, 1]"
+        )
+    if not 0.0 <= value <= 1.0:
+        raise ValueError(f"medial_fraction={value!r} must be in [0, 1]")
     if not isinstance(config.keep_roadmap, bool | np.bool_):
         raise ValueError(
             f"keep_roadmap={config.keep_roadmap!r} must be True or False"
@@ -760,6 +777,7 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
         config.window,
         field=field,
         map_size=params.map_size,
+        medial_fraction=config.medial_fraction,
     )
     # Endpoints closer than this would be coincident nodes, never joined.
     tiny = MIN_SEPARATION_CELLS * grid_map.resolution

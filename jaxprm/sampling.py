@@ -2,9 +2,11 @@
 
 Node 0 is the start S and node 1 the goal G. Of the remaining N - 2 nodes,
 a fraction lies in the corridor between S and G (uniform along the segment
-S-G, uniform across it within the corridor width) and the rest is uniform
-over the map's rectangle. Every node is then checked against the map with
-the certified point test; invalid nodes stay in place, masked out, so all
+S-G, uniform across it within the corridor width), an optional fraction on
+the distance field's ridge (the medial axis: door centres and the middle
+of gaps, where uniform samples rarely fall) and the rest is uniform over
+the map's rectangle. Every node is then checked against the map with the
+certified point test; invalid nodes stay in place, masked out, so all
 shapes are fixed.
 """
 
@@ -16,7 +18,11 @@ import jax
 import jax.numpy as jnp
 
 from .collision import CollisionField, points_free
-from .maps import GridMap
+from .maps import GridMap, pixel_to_world
+
+# The four grid directions (row step, column step) along which a ridge cell
+# is a local maximum of the distance field.
+_RIDGE_DIRECTIONS = ((0, 1), (1, 0), (1, 1), (1, -1))
 
 
 class Nodes(NamedTuple):
@@ -42,6 +48,71 @@ def map_bounds(
     return lo, hi
 
 
+def medial_cells(sdf: jax.Array, radius) -> jax.Array:
+    """Cells on the distance field's ridge with room for the robot.
+
+    A cell is on the ridge where, along one of the four grid directions
+    (row, column and both diagonals), its distance is at least that of both
+    neighbours and above one of them: the middle of a corridor or door
+    (both middle cells of an even width), not a cell beside a straight
+    wall, whose distance is flat along it.
+
+    Args:
+      sdf: [H, W] signed distance field, metres.
+      radius: [] robot radius, metres; cells nearer an obstacle are left
+        out.
+
+    Returns:
+      [H, W] bool.
+    """
+    h, w = sdf.shape
+    padded = jnp.pad(sdf, 1, constant_values=-jnp.inf)
+
+    def shifted(dr, dc):
+        return padded[1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w]
+
+    ridge = jnp.zeros((h, w), bool)
+    for dr, dc in _RIDGE_DIRECTIONS:
+        before, after = shifted(-dr, -dc), shifted(dr, dc)
+        at_least = (sdf >= before) & (sdf >= after)
+        ridge |= at_least & ((sdf > before) | (sdf > after))
+    return ridge & (sdf >= radius)
+
+
+def sample_medial(
+    key: jax.Array, grid_map: GridMap, radius, count: int
+) -> tuple[jax.Array, jax.Array]:
+    """`count` points spread over the cells of `medial_cells`.
+
+    The ridge cells, in row-major order, are cut into `count` equal runs
+    and one cell is drawn uniformly from each (stratified sampling), so no
+    run of ridge cells longer than two runs is left without a point: with
+    `count` at least twice the number of ridge cells, every cell has one.
+    Each point is a uniform position inside its cell.
+
+    Returns:
+      ([count, 2] float32 world metres, [] bool: the map has ridge cells;
+      where it has none the points are meaningless).
+    """
+    h, w = grid_map.shape
+    cells = medial_cells(grid_map.sdf, radius).reshape(-1)
+    cdf = jnp.cumsum(cells, dtype=jnp.int32)
+    total = cdf[-1]
+    key_cell, key_offset = jax.random.split(key)
+    stratum = jnp.arange(count, dtype=jnp.float32)
+    u = jax.random.uniform(key_cell, (count,))
+    rank = jnp.floor((stratum + u) * (total.astype(jnp.float32) / count))
+    rank = jnp.minimum(rank.astype(jnp.int32), jnp.maximum(total - 1, 0))
+    # The first cell whose running count exceeds the rank: ridge cell
+    # number rank + 1.
+    index = jnp.searchsorted(cdf, rank, side="right")
+    index = jnp.minimum(index, h * w - 1)
+    pixels = jnp.stack([index % w, index // w], axis=-1).astype(jnp.float32)
+    offset = jax.random.uniform(key_offset, (count, 2), minval=-0.5, maxval=0.5)
+    xy = pixel_to_world(grid_map, pixels + offset).astype(jnp.float32)
+    return xy, total > 0
+
+
 def sample_nodes(
     key: jax.Array,
     grid_map: GridMap,
@@ -55,8 +126,9 @@ def sample_nodes(
     *,
     field: CollisionField | None = None,
     map_size: jax.Array | None = None,
+    medial_fraction: float = 0.0,
 ) -> Nodes:
-    """Samples N nodes: S, G, the corridor share, then uniform ones.
+    """Samples N nodes: S, G, the corridor share, medial ones, uniform ones.
 
     Args:
       key: PRNG key.
@@ -73,6 +145,10 @@ def sample_nodes(
         same nodes, faster).
       map_size: optional [2] (width, height) in cells the uniform samples
         cover (see `map_bounds`).
+      medial_fraction: static share of the N - 2 free nodes drawn from
+        `medial_cells` (0 draws none and costs nothing). They follow the
+        corridor share, so a corridor share above 1 - medial_fraction
+        leaves fewer; on a map without ridge cells they stay uniform.
 
     Returns:
       `Nodes`, with S and G validated like every other node.
@@ -97,8 +173,19 @@ def sample_nodes(
         + across * corridor_width * normal[None]
     )
     n_corridor = jnp.round(corridor_fraction * n_free).astype(jnp.int32)
-    in_corridor = jnp.arange(n_free) < n_corridor
-    free = jnp.where(in_corridor[:, None], corridor, uniform)
+    slot = jnp.arange(n_free)
+    free = uniform
+    n_medial = round(medial_fraction * n_free)
+    if n_medial > 0:
+        medial, has_ridge = sample_medial(
+            jax.random.fold_in(key, 1), grid_map, radius, n_medial
+        )
+        # Medial points fill the slots after the corridor share.
+        rank = jnp.clip(slot - n_corridor, 0, n_medial - 1)
+        in_medial = (slot >= n_corridor) & (slot < n_corridor + n_medial)
+        free = jnp.where((in_medial & has_ridge)[:, None], medial[rank], free)
+    in_corridor = slot < n_corridor
+    free = jnp.where(in_corridor[:, None], corridor, free)
     xy = jnp.concatenate([start[None], goal[None], free], axis=0)
     xy = xy.astype(jnp.float32)
     valid = points_free(grid_map, xy, radius, window, field=field)

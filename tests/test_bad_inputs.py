@@ -134,6 +134,15 @@ def _with_field(w: Workspace, column: str, value: str) -> str:
     return ",".join(header) + "\n" + ",".join(row[c] for c in header) + "\n"
 
 
+def _summary_row(**change) -> dict:
+    """One `summary_table` row; a None value drops the column."""
+    row = dict(method="prm", n_nodes=64, k=6, success=1, length=10.0,
+               raw_length=12.0, time_per_plan_s=0.01, smoothness=0.5,
+               explored_nodes=50)  # fmt: skip
+    row.update(change)
+    return {key: value for key, value in row.items() if value is not None}
+
+
 def _locked_sweep(w: Workspace):
     out = w.dir / "sweep-locked"
     out.mkdir(exist_ok=True)
@@ -241,6 +250,9 @@ CATALOGUE = [
     Bad("PlannerConfig", "pair_buffer outside (0, 1] or NaN", V,
         "pair_buffer=nan must be in (0, 1]",
         lambda w: PlannerConfig(pair_buffer=float("nan"))),
+    Bad("PlannerConfig", "medial_fraction outside [0, 1] or NaN", V,
+        "medial_fraction=1.5 must be in [0, 1]",
+        lambda w: PlannerConfig(medial_fraction=1.5)),
     Bad("PlannerConfig", "keep_roadmap not a bool", V,
         "keep_roadmap='yes' must be True or False",
         lambda w: PlannerConfig(keep_roadmap="yes")),
@@ -297,6 +309,12 @@ CATALOGUE = [
         RES, "needs an estimated",
         lambda w: jaxprm.plan(w.map, START, GOAL, w.key,
                               PlannerConfig(n_nodes=10**9, k_max=10))),
+    Bad("estimate_plan_bytes", "a batch, map size, map or device count < 1",
+        V, "map_shape[0]=-100 must be >= 1",
+        lambda w: jaxprm.estimate_plan_bytes(w.config, 4, (-100, 100))),
+    Bad("estimate_plan_bytes", "a size that is not an integer", V,
+        "batch=2.5 must be an integer >= 1",
+        lambda w: jaxprm.estimate_plan_bytes(w.config, 2.5, (10, 10))),
     # Maps in memory.
     Bad("GridMap.from_occupancy", "zero size", V, "occupancy has zero size",
         lambda w: jaxprm.GridMap.from_occupancy(np.zeros((0, 5), bool))),
@@ -428,10 +446,56 @@ CATALOGUE = [
         "timed must be a TimedMap (jaxprm.timed_map), got GridMap",
         lambda w: jaxprm.timed_trajectory_cost(
             np.zeros((3, 2)), w.map, speed=1.0)),
+    Bad("timed_distance, window_map", "a GridMap where a TimedMap is needed",
+        V, "timed must be a TimedMap (jaxprm.timed_map), got GridMap",
+        lambda w: jaxprm.window_map(w.map, 0.0, 1.0)),
+    # Point and segment queries, search (checked where values are concrete;
+    # a traced negative radius counts as 0).
+    Bad("points_free, certify_segments, check_timed",
+        "radius negative or NaN (it would certify points in obstacles)", V,
+        "radius=-1 must be finite and >= 0",
+        lambda w: jaxprm.points_free(w.map, np.array([IN_BLOCK]), -1.0)),
+    Bad("clearance_lower_bound, points_free, certify_segments, path_metrics",
+        "window < 1", V, "window=0 must be an int >= 1",
+        lambda w: jaxprm.clearance_lower_bound(
+            w.map, np.array([START]), window=0)),
+    Bad("sdf_at, world_to_pixel, pixel_to_world, the queries above",
+        "a batched map", V,
+        "sdf_at needs a single (unbatched) GridMap, got batch shape (1,)",
+        lambda w: jaxprm.sdf_at(
+            jaxprm.stack_maps([w.map]), np.array([START]))),
+    Bad("sdf_at, world_to_pixel, pixel_to_world, the queries above",
+        "points not [..., 2]", V, "xy must have shape [..., 2], got (1, 3)",
+        lambda w: jaxprm.world_to_pixel(w.map, [[1.0, 2.0, 3.0]])),
+    Bad("certify_segments", "no segments, or starts and ends not both [E, 2]",
+        V, "starts and ends must both be [E, 2], got (2,) and (2,)",
+        lambda w: jaxprm.certify_segments(
+            w.map, np.array(START), np.array(GOAL), 0.1)),
+    Bad("relax, extract_path", "source or target not a node", V,
+        "source=4 must be in [0, 4)",
+        lambda w: jaxprm.relax(np.array([[1], [2], [3], [4]]),
+                               np.ones((4, 1)), 4, 3)),
+    Bad("relax", "heuristic, priority or g_init not one value per node", V,
+        "g_init must have shape [4] (one per node), got (2,)",
+        lambda w: jaxprm.relax(np.array([[1], [2], [3], [4]]),
+                               np.ones((4, 1)), 0, 3, g_init=np.zeros(2))),
+    Bad("relax", "an edge weight <= 0 or NaN", V,
+        "weight=-1 must be > 0 (inf: no edge)",
+        lambda w: jaxprm.relax(np.array([[1], [2], [3], [4]]),
+                               -np.ones((4, 1)), 0, 3)),
+    Bad("relax", "eta < 1 or not finite", V, "eta=0.5 must be finite and >= 1",
+        lambda w: jaxprm.relax(np.array([[1], [2], [3], [4]]),
+                               np.ones((4, 1)), 0, 3, eta=0.5)),
+    Bad("extract_path", "capacity < 1", V, "capacity=0 must be an int >= 1",
+        lambda w: jaxprm.extract_path(np.array([4, 0, 1, 2]), 0, 3, 0)),
     # Saved roadmaps (tests/test_replanning.py flips bytes of real ones).
     Bad("save_roadmap", "not a Roadmap", V,
         "save_roadmap needs a jaxprm.Roadmap",
         lambda w: jaxprm.save_roadmap(w.dir / "r.npz", {"nodes": [0, 0]})),
+    Bad("load_roadmap, save_roadmap, load_scenarios",
+        "a path that is not a str or os.PathLike", V,
+        "roadmap path must be a str or os.PathLike, got int",
+        lambda w: jaxprm.load_roadmap(5)),
     Bad("load_roadmap", "a missing file", FNF, "no such roadmap file",
         lambda w: jaxprm.load_roadmap(w.dir / "none.npz")),
     Bad("load_roadmap", "not an .npz archive", V,
@@ -447,6 +511,19 @@ CATALOGUE = [
     Bad("SweepSpec", "a seed count beyond the 32-bit seeds", V,
         "seeds=100000000000000000000 must be in [1, 2**32]",
         lambda w: sweep.SweepSpec(maps=["m.yaml"], seeds=10**20)),
+    Bad("SweepSpec, load_sweep_yaml", "a value repeated in a grid", V,
+        "radius=[0.25, 0.25] repeats 0.25; each value of a grid must be "
+        "given once",
+        lambda w: sweep.SweepSpec(maps=["m.yaml"], radius=[0.25, 0.25])),
+    Bad("summary_table", "a success value not 1, 0, true or false", V,
+        "rows[0]: success='yes' must be 1 or 0 (or true or false)",
+        lambda w: jaxprm.summary_table([_summary_row(success="yes")])),
+    Bad("summary_table", "a missing column", V,
+        "rows[0] has no column(s) ['length']",
+        lambda w: jaxprm.summary_table([_summary_row(length=None)])),
+    Bad("trimmed_stats", "values not 1-D", V,
+        "must be 1-D (a sequence of numbers), got shape (2, 2)",
+        lambda w: jaxprm.trimmed_stats([[1.0, 9.0], [2.0, 3.0]])),
     Bad("run_sweep", "a results.csv field that is not a number", V,
         "line 2: length='abc' is not a number",
         lambda w: _corrupt_results(w, _with_field(w, "length", "abc"))),
