@@ -85,10 +85,11 @@ def sample_medial(
     """`count` points spread over the cells of `medial_cells`.
 
     The ridge cells, in row-major order, are cut into `count` equal runs
-    and one cell is drawn uniformly from each (stratified sampling), so no
-    run of ridge cells longer than two runs is left without a point: with
-    `count` at least twice the number of ridge cells, every cell has one.
-    Each point is a uniform position inside its cell.
+    and one cell is drawn uniformly from each (stratified sampling), so
+    every stretch of 2 R / count consecutive ridge cells (R of them in
+    all) holds a point, and with `count` >= 2 R every cell holds one. A
+    short door or gap gets its share, where independent draws could all
+    miss it. Each point is a uniform position inside its cell.
 
     Returns:
       ([count, 2] float32 world metres, [] bool: the map has ridge cells;
