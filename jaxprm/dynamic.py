@@ -66,6 +66,8 @@ from .smoothing import (
     _cost,
     _minimise,
     check_cost_parameters,
+    check_optimizer,
+    check_steps,
 )
 
 # Clearance (metres, relative to the map resolution) left over beyond r so
@@ -153,6 +155,14 @@ def moving_obstacles(discs=(), boxes=()) -> MovingObstacles:
         sizes or decreasing knot times.
     """
     discs, boxes = list(discs), list(boxes)
+    for i, entry in enumerate(discs + boxes):
+        if not isinstance(entry, Sequence) or len(entry) != 3:
+            kind = "disc" if i < len(discs) else "box"
+            shape = "(radius" if kind == "disc" else "((half_x, half_y)"
+            raise ValueError(
+                f"obstacle {i}: a {kind} must be {shape}, times, centres), "
+                f"got {entry!r:.60}"
+            )
     items = [(np.zeros(2), r, t, c) for r, t, c in discs]
     items += [(h, 0.0, t, c) for h, t, c in boxes]
     if not items:
@@ -186,8 +196,9 @@ def moving_obstacles(discs=(), boxes=()) -> MovingObstacles:
         if np.any(half < 0) or rounding < 0:
             raise ValueError(f"obstacle {i}: sizes must be >= 0")
         values = np.concatenate([t, c.ravel(), half, [rounding]])
-        if not np.all(np.isfinite(values)):
-            raise ValueError(f"obstacle {i}: values must be finite")
+        # Stored as float32: finite there too.
+        if not np.all(np.abs(values) <= np.finfo(np.float32).max):
+            raise ValueError(f"obstacle {i}: values must be finite in float32")
         if np.any(np.diff(t) < 0):
             raise ValueError(f"obstacle {i}: knot times must not decrease")
         _check_times(f"obstacle {i}: knot time", t)
@@ -232,6 +243,12 @@ def _frames_from(frames, resolution, origin) -> GridMap:
             f"occupancy stack, got shape {occ.shape}"
         )
     first = GridMap.from_occupancy(occ[0], resolution, origin)
+    if occ.dtype != bool:
+        finite = np.isfinite(occ).all(axis=(1, 2))
+        if not finite.all():
+            raise ValueError(
+                f"frame {int(np.argmin(finite))}: occupancy contains NaN or inf"
+            )
     occ = jnp.asarray(occ != 0)
     sdf = jax.vmap(signed_distance_field)(occ) * first.resolution
     t = occ.shape[0]
@@ -557,6 +574,16 @@ def _check_timed_map(timed) -> None:
         )
 
 
+def _check_start_time(t0) -> None:
+    """Raises ValueError for a concrete t0 that is not one finite number
+    within +-MAX_TIME_S."""
+    start = concrete_array(t0)
+    if start is not None:
+        if start.shape != () or not math.isfinite(start):
+            raise ValueError(f"t0={t0!r} must be one finite number")
+        _check_times("t0", start)
+
+
 def time_trajectory(waypoints: jax.Array, count, speed, t0=0.0) -> jax.Array:
     """Times at which a robot moving at constant speed passes the waypoints.
 
@@ -567,7 +594,8 @@ def time_trajectory(waypoints: jax.Array, count, speed, t0=0.0) -> jax.Array:
         ValueError otherwise; a traced one that is not gives times that
         `check_timed` never certifies).
       t0: [] start time, seconds from the start of the scenario (times
-        are float32; `check_timed` certifies none beyond +-`MAX_TIME_S`).
+        are float32; `check_timed` certifies none beyond +-`MAX_TIME_S`;
+        a concrete t0 that is not finite or beyond it is a ValueError).
 
     Returns:
       [M] float32 seconds: t0 + arc length / speed; padding gets the time
@@ -583,6 +611,7 @@ def time_trajectory(waypoints: jax.Array, count, speed, t0=0.0) -> jax.Array:
         concrete.shape == () and math.isfinite(concrete) and concrete > 0
     ):
         raise ValueError(f"speed={speed!r} must be finite and > 0 (one number)")
+    _check_start_time(t0)
     waypoints = jnp.asarray(waypoints)
     m = waypoints.shape[0]
     count = jnp.clip(jnp.asarray(count, jnp.int32), 1, m)
@@ -826,6 +855,7 @@ def timed_trajectory_cost(
     _check_waypoints(waypoints)
     _check_timed_map(timed)
     check_cost_parameters(weights, radius, temperature, softness)
+    _check_start_time(t0)
     q = jnp.asarray(waypoints, jnp.float32)
     return _cost(
         q,
@@ -883,8 +913,9 @@ def smooth_timed_path(
     _check_waypoints(waypoints)
     _check_timed_map(timed)
     check_cost_parameters(weights, radius, temperature, softness)
-    if steps < 0:
-        raise ValueError(f"steps={steps} must be >= 0")
+    check_steps(steps)
+    check_optimizer(optimizer)
+    _check_start_time(t0)
     q = jnp.asarray(waypoints, jnp.float32)
 
     def cost(p):

@@ -389,9 +389,14 @@ def save_ros_map(
 
     Raises:
       ValueError: for a bad grid, resolution, origin, format or reference
-        pixel.
+        pixel, or a yaml_path not ending in .yaml or .yml (the image,
+        beside it with the format's extension, would be overwritten).
     """
-    yaml_path = Path(yaml_path)
+    yaml_path = file_path(yaml_path, "map")
+    if yaml_path.suffix.lower() not in YAML_EXTENSIONS:
+        raise ValueError(
+            f"{yaml_path}: a ROS map's YAML file must end in .yaml or .yml"
+        )
     if isinstance(grid_map_or_occupancy, GridMap):
         gm = grid_map_or_occupancy
         if gm.batch_shape:

@@ -134,6 +134,10 @@ class GridMap:
         )
 
 
+_FLOAT32_TINY = float(np.finfo(np.float32).tiny)
+_FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+
 def check_resolution(resolution) -> float:
     """Returns `resolution` as a float, or raises if it is not finite > 0."""
     if isinstance(resolution, bool | np.bool_):
@@ -148,6 +152,12 @@ def check_resolution(resolution) -> float:
         ) from None
     if not math.isfinite(value) or value <= 0.0:
         raise ValueError(f"resolution={resolution!r} must be finite and > 0")
+    # Maps store float32: it must neither overflow nor underflow there.
+    if not _FLOAT32_TINY <= value <= _FLOAT32_MAX:
+        raise ValueError(
+            f"resolution={resolution!r} is outside float32's normal range "
+            f"[{_FLOAT32_TINY:.3g}, {_FLOAT32_MAX:.3g}]"
+        )
     return value
 
 
@@ -161,8 +171,8 @@ def check_origin(origin) -> tuple[float, float]:
         ) from None
     if len(values) < 2:
         raise ValueError(f"origin must be (x, y), got {origin!r}")
-    if not all(math.isfinite(v) for v in values[:2]):
-        raise ValueError(f"origin={origin!r} must be finite")
+    if not all(abs(v) <= _FLOAT32_MAX for v in values[:2]):
+        raise ValueError(f"origin={origin!r} must be finite in float32")
     return values[0], values[1]
 
 

@@ -92,7 +92,9 @@ _STATUS_TEXT = {
     Status.INVALID_GOAL: "goal is off the map, not certified farther than "
     "the robot radius from every obstacle, or equal to the start",
     Status.NO_PATH: "no path found: the roadmap does not connect start "
-    "and goal (or, with NOT_CONVERGED, the search stopped first)",
+    "and goal (or, with NOT_CONVERGED, the search stopped first); more "
+    "nodes, PlannerConfig(medial_fraction=0.2) for narrow doors or a "
+    "larger window for tight gaps may connect it",
     Status.KNN_OVERFLOW: "the neighbour search could not guarantee exact "
     "nearest candidates for some nodes (a very uneven sample; "
     'neighbor_search="dense" is always exact)',
@@ -144,7 +146,9 @@ class PlannerConfig:
       medial_fraction: share of the N - 2 free nodes drawn from the
         distance field's ridge (`sampling.medial_cells`: the middle of
         doors, gaps and aisles with room for the robot), after the
-        corridor share and before the uniform one; any method. Default 0
+        corridor share and before the uniform one (a corridor share
+        above 1 - medial_fraction leaves it fewer, spread over the whole
+        ridge); any method. Default 0
         (the paper's sampling). Narrow doors are found at a few hundred
         nodes; paths through ridge nodes keep to the middle of aisles, so
         they are longer before smoothing.
@@ -366,15 +370,7 @@ def check_config(config: PlannerConfig) -> None:
         raise ValueError(
             f"keep_roadmap={config.keep_roadmap!r} must be True or False"
         )
-    opt = config.optimizer
-    if opt is not None and not (
-        callable(getattr(opt, "init", None))
-        and callable(getattr(opt, "update", None))
-    ):
-        raise ValueError(
-            f"optimizer={opt!r} must be None or an optax "
-            "GradientTransformation, e.g. optax.adam(0.1)"
-        )
+    smoothing.check_optimizer(config.optimizer)
 
 
 class PlanParams(NamedTuple):
@@ -1327,10 +1323,16 @@ def prepare_batch(
 
     Raises:
       ValueError: naming the parameter for shapes that disagree or any
-        invalid parameter value.
+        invalid parameter value, and with jax_enable_x64 on.
     """
     if not isinstance(config, PlannerConfig):
         raise ValueError("config must be a PlannerConfig")
+    if jax.config.jax_enable_x64:
+        raise ValueError(
+            "the planner computes in float32 and does not run with "
+            "jax_enable_x64 on; plan outside jax.enable_x64(True) or with "
+            "jax.config.update('jax_enable_x64', False)"
+        )
     xla_options.check_accepted(config.compiler_options)
     starts = _as_points("starts", starts, batch=-1)
     goals = _as_points("goals", goals, batch=-1)
@@ -1385,7 +1387,9 @@ def prepare_batch(
         _check_range("cell_size", cell, lo=0.0, lo_open=True)
     if smoothing_weights is None:
         smoothing_weights = smoothing.DEFAULT_WEIGHTS
-    if len(smoothing_weights) != 3:
+    if not hasattr(smoothing_weights, "__len__") or (
+        len(smoothing_weights) != 3
+    ):
         raise ValueError(
             "smoothing_weights must be (length, safety, curvature), got "
             f"{smoothing_weights!r}"
@@ -1546,7 +1550,14 @@ def single_key(key) -> jax.Array:
     Raises:
       ValueError: for a batch of keys or anything that is not a key.
     """
-    key = jnp.asarray(key) if not isinstance(key, jax.Array) else key
+    if not isinstance(key, jax.Array):
+        try:
+            key = jnp.asarray(key)
+        except TypeError:
+            raise ValueError(
+                f"key={key!r:.40} must be a typed PRNG key "
+                "(jax.random.key) or a uint32 [2] array"
+            ) from None
     if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
         if key.shape != ():
             raise ValueError(f"key must be a single key, got {key.shape}")

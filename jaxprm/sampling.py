@@ -80,16 +80,22 @@ def medial_cells(sdf: jax.Array, radius) -> jax.Array:
 
 
 def sample_medial(
-    key: jax.Array, grid_map: GridMap, radius, count: int
+    key: jax.Array, grid_map: GridMap, radius, count: int, used=None
 ) -> tuple[jax.Array, jax.Array]:
     """`count` points spread over the cells of `medial_cells`.
 
-    The ridge cells, in row-major order, are cut into `count` equal runs
+    The ridge cells, in row-major order, are cut into `used` equal runs
     and one cell is drawn uniformly from each (stratified sampling), so
-    every stretch of 2 R / count consecutive ridge cells (R of them in
-    all) holds a point, and with `count` >= 2 R every cell holds one. A
-    short door or gap gets its share, where independent draws could all
-    miss it. Each point is a uniform position inside its cell.
+    every stretch of 2 R / used consecutive ridge cells (R of them in
+    all) holds one of the first `used` points, and with `used` >= 2 R
+    every cell holds one. A short door or gap gets its share, where
+    independent draws could all miss it. Each point is a uniform position
+    inside its cell.
+
+    Args:
+      used: [] int, 1 <= used <= count (traced; default count): how many
+        of the points are used. Points from index `used` on are
+        meaningless.
 
     Returns:
       ([count, 2] float32 world metres, [] bool: the map has ridge cells;
@@ -100,9 +106,11 @@ def sample_medial(
     cdf = jnp.cumsum(cells, dtype=jnp.int32)
     total = cdf[-1]
     key_cell, key_offset = jax.random.split(key)
+    used = count if used is None else jnp.clip(used, 1, count)
     stratum = jnp.arange(count, dtype=jnp.float32)
     u = jax.random.uniform(key_cell, (count,))
-    rank = jnp.floor((stratum + u) * (total.astype(jnp.float32) / count))
+    width = total.astype(jnp.float32) / jnp.asarray(used, jnp.float32)
+    rank = jnp.floor((stratum + u) * width)
     rank = jnp.minimum(rank.astype(jnp.int32), jnp.maximum(total - 1, 0))
     # The first cell whose running count exceeds the rank: ridge cell
     # number rank + 1.
@@ -149,7 +157,8 @@ def sample_nodes(
       medial_fraction: static share of the N - 2 free nodes drawn from
         `medial_cells` (0 draws none and costs nothing). They follow the
         corridor share, so a corridor share above 1 - medial_fraction
-        leaves fewer; on a map without ridge cells they stay uniform.
+        leaves fewer, still spread over the whole ridge; on a map without
+        ridge cells they stay uniform.
 
     Returns:
       `Nodes`, with S and G validated like every other node.
@@ -178,8 +187,10 @@ def sample_nodes(
     free = uniform
     n_medial = round(medial_fraction * n_free)
     if n_medial > 0:
+        # The slots the corridor leaves (traced), spread over all the ridge.
+        used = jnp.minimum(n_medial, n_free - n_corridor)
         medial, has_ridge = sample_medial(
-            jax.random.fold_in(key, 1), grid_map, radius, n_medial
+            jax.random.fold_in(key, 1), grid_map, radius, n_medial, used
         )
         # Medial points fill the slots after the corridor share.
         rank = jnp.clip(slot - n_corridor, 0, n_medial - 1)

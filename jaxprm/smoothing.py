@@ -154,6 +154,27 @@ def _check_waypoints(waypoints) -> None:
         raise ValueError(f"waypoints needs M >= 2 points, got M={shape[0]}")
 
 
+def check_optimizer(optimizer) -> None:
+    """Raises ValueError unless `optimizer` is None or an optax
+    GradientTransformation (anything with callable init and update)."""
+    if optimizer is not None and not (
+        callable(getattr(optimizer, "init", None))
+        and callable(getattr(optimizer, "update", None))
+    ):
+        raise ValueError(
+            f"optimizer={optimizer!r} must be None or an optax "
+            "GradientTransformation, e.g. optax.adam(0.1)"
+        )
+
+
+def check_steps(steps) -> None:
+    """Raises ValueError unless `steps` is an int >= 0."""
+    if not isinstance(steps, int | np.integer) or isinstance(steps, bool):
+        raise ValueError(f"steps={steps!r} must be an int >= 0")
+    if steps < 0:
+        raise ValueError(f"steps={steps} must be >= 0")
+
+
 def check_cost_parameters(weights, radius, temperature, softness) -> None:
     """Raises ValueError for a concrete cost parameter out of range.
 
@@ -402,8 +423,9 @@ def smooth_path(
       `collision.certify_segments`.
 
     Raises:
-      ValueError: for waypoints that are not [M, 2] with M >= 2 or a
-        negative `steps`.
+      ValueError: for waypoints that are not [M, 2] with M >= 2, a batched
+        map, a concrete cost parameter out of range, `steps` not an int
+        >= 0 or an optimizer that is not a GradientTransformation.
 
     Examples:
       >>> import functools, jax, numpy as np, jax.numpy as jnp
@@ -418,8 +440,8 @@ def smooth_path(
     _check_waypoints(waypoints)
     check_single_map(grid_map, "smooth_path")
     check_cost_parameters(weights, radius, temperature, softness)
-    if steps < 0:
-        raise ValueError(f"steps={steps} must be >= 0")
+    check_steps(steps)
+    check_optimizer(optimizer)
     dtype = jnp.result_type(waypoints, grid_map.sdf, jnp.float32)
     waypoints = jnp.asarray(waypoints, dtype)
     table = _corner_table(grid_map, dtype)

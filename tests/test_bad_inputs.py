@@ -143,6 +143,11 @@ def _summary_row(**change) -> dict:
     return {key: value for key, value in row.items() if value is not None}
 
 
+def _with_x64(run):
+    with jax.enable_x64(True):
+        return run()
+
+
 def _locked_sweep(w: Workspace):
     out = w.dir / "sweep-locked"
     out.mkdir(exist_ok=True)
@@ -193,6 +198,12 @@ CATALOGUE = [
     Bad("plan", "key not a single PRNG key", V, "key must be a single key",
         lambda w: jaxprm.plan(w.map, START, GOAL,
                               jax.random.split(w.key, 2), w.config)),
+    Bad("plan", "key not a key at all", V,
+        "key='x' must be a typed PRNG key (jax.random.key) or a uint32 [2]",
+        lambda w: jaxprm.plan(w.map, START, GOAL, "x", w.config)),
+    Bad("plan, plan_batch, replan, replan_batch", "jax_enable_x64 on", V,
+        "the planner computes in float32 and does not run with "
+        "jax_enable_x64 on", lambda w: _with_x64(w.plan)),
     Bad("plan", "a batched map", V, "plan needs a single (unbatched) GridMap",
         lambda w: jaxprm.plan(jaxprm.stack_maps([w.map]), START, GOAL,
                               w.key, w.config)),
@@ -334,6 +345,10 @@ CATALOGUE = [
     Bad("GridMap.from_occupancy", "resolution <= 0, NaN, inf or huge", V,
         "resolution=0 must be finite and > 0",
         lambda w: jaxprm.GridMap.from_occupancy(w.occ, 0)),
+    Bad("GridMap.from_occupancy, load_map",
+        "resolution or origin beyond float32 (a map stores float32)", V,
+        "resolution=1e-46 is outside float32's normal range",
+        lambda w: jaxprm.GridMap.from_occupancy(w.occ, 1e-46)),
     Bad("GridMap.from_occupancy", "origin not two finite numbers", V,
         "origin=(nan, 0) must be finite",
         lambda w: jaxprm.GridMap.from_occupancy(w.occ, 1.0, (np.nan, 0))),
@@ -409,6 +424,10 @@ CATALOGUE = [
     Bad("load_map", ".npy: not an array, wrong dtype or shape", V,
         "not a valid .npy file",
         lambda w: jaxprm.load_map(w.file("g.npy", b"garbage"))),
+    Bad("save_ros_map", "a YAML path not ending in .yaml or .yml (its "
+        "image would overwrite it)", V,
+        "a ROS map's YAML file must end in .yaml or .yml",
+        lambda w: jaxprm.save_ros_map(w.occ, w.dir / "room.pgm")),
     # Scenarios.
     Bad("load_scenarios", "a missing file", FNF, "no such scenario file",
         lambda w: load_scenarios(w.dir / "nope.scen")),
@@ -441,6 +460,29 @@ CATALOGUE = [
         "speed=array(0.) must be finite and > 0",
         lambda w: jaxprm.time_trajectory(
             np.zeros((3, 2)), 3, np.array(0.0))),
+    Bad("time_trajectory, timed_trajectory_cost, smooth_timed_path",
+        "t0 NaN, inf or beyond +-MAX_TIME_S", V, "t0=nan must be one finite "
+        "number", lambda w: jaxprm.time_trajectory(
+            np.zeros((3, 2)), 3, 1.0, t0=np.nan)),
+    Bad("smooth_path, smooth_timed_path", "steps not an int >= 0", V,
+        "steps=2.5 must be an int >= 0",
+        lambda w: jaxprm.smooth_path(
+            [[1.0, 1.0], [4.0, 4.0]], w.map, steps=2.5)),
+    Bad("smooth_path, smooth_timed_path",
+        "optimizer not an optax GradientTransformation", V,
+        "optimizer='adam' must be None or an optax GradientTransformation",
+        lambda w: jaxprm.smooth_path(
+            [[1.0, 1.0], [4.0, 4.0]], w.map, optimizer="adam")),
+    Bad("moving_obstacles", "a disc or box that is not (size, times, "
+        "centres)", V, "obstacle 0: a disc must be (radius, times, centres)",
+        lambda w: jaxprm.moving_obstacles(discs=[(0.5, [0.0])])),
+    Bad("moving_obstacles", "a value beyond float32", V,
+        "obstacle 0: values must be finite in float32",
+        lambda w: jaxprm.moving_obstacles(discs=[(1e39, [0.0], [[1, 5]])])),
+    Bad("timed_map", "NaN or inf in any frame of an occupancy stack", V,
+        "frame 1: occupancy contains NaN or inf",
+        lambda w: jaxprm.timed_map(
+            np.stack([np.zeros((3, 3)), np.full((3, 3), np.nan)]), [0, 1])),
     Bad("timed_trajectory_cost, smooth_timed_path, check_timed",
         "a GridMap where a TimedMap is needed", V,
         "timed must be a TimedMap (jaxprm.timed_map), got GridMap",

@@ -66,6 +66,25 @@ def test_medial_points_lie_in_ridge_cells_and_cover_them():
     assert (covered == cells).all()
 
 
+def _ridge_rank(grid, xy, radius=0.0):
+    """Each point's ridge cell, numbered in row-major order."""
+    cells = np.asarray(medial_cells(grid.sdf, radius))
+    pixel = np.rint(np.asarray(jaxprm.world_to_pixel(grid, xy))).astype(int)
+    flat = pixel[:, 1] * cells.shape[1] + pixel[:, 0]
+    ridge = np.flatnonzero(cells)
+    assert np.isin(flat, ridge).all()
+    return np.searchsorted(ridge, flat), ridge.size
+
+
+def test_used_points_are_spread_over_the_whole_ridge():
+    grid = corridor_map(5)
+    for used in (1, 3, 4, 10):
+        xy, _ = sample_medial(jax.random.key(used), grid, 0.0, 10, used)
+        rank, total = _ridge_rank(grid, np.asarray(xy)[:used])
+        # Point j is drawn from run j of the `used` equal runs.
+        np.testing.assert_array_equal(rank * used // total, np.arange(used))
+
+
 def _nodes(grid, medial_fraction, radius=0.0, corridor_fraction=0.5):
     return sample_nodes(
         jax.random.key(3),
@@ -96,6 +115,8 @@ def test_medial_nodes_take_the_slots_after_the_corridor():
     plain = np.asarray(_nodes(grid, 0.0, corridor_fraction=0.9).xy)
     changed = (crowded != plain).any(axis=1)
     assert np.nonzero(changed)[0].tolist() == [38, 39, 40, 41]
+    rank, total = _ridge_rank(grid, crowded[38:])
+    np.testing.assert_array_equal(rank * 4 // total, np.arange(4))
 
 
 def test_without_ridge_cells_the_medial_share_stays_uniform():
