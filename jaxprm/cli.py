@@ -69,10 +69,12 @@ def _endpoints(args, grid_map, map_path):
 def _output_folder(path) -> Path:
     """`path` as a Path, raising at once (before any planning) where it
     cannot become a folder: it, or its nearest existing parent, is a file."""
+    from .sweep import folder_problem
+
     out = Path(path)
-    existing = next(p for p in (out, *out.parents) if p.exists())
-    if not existing.is_dir():
-        raise CliError(f"--out {out}: {existing} exists and is not a folder")
+    problem = folder_problem(out)
+    if problem:
+        raise CliError(f"--out {out}: {problem}")
     return out
 
 

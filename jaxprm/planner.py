@@ -93,8 +93,9 @@ _STATUS_TEXT = {
     "the robot radius from every obstacle, or equal to the start",
     Status.NO_PATH: "no path found: the roadmap does not connect start "
     "and goal (or, with NOT_CONVERGED, the search stopped first); more "
-    "nodes, PlannerConfig(medial_fraction=0.2) for narrow doors or a "
-    "larger window for tight gaps may connect it",
+    "nodes, a share of them on the distance field's ridge for narrow doors "
+    "(PlannerConfig.medial_fraction) or a larger certificate window for "
+    "tight gaps may connect it",
     Status.KNN_OVERFLOW: "the neighbour search could not guarantee exact "
     "nearest candidates for some nodes (a very uneven sample; "
     'neighbor_search="dense" is always exact)',

@@ -40,6 +40,7 @@ MAX_FIGURE_INCHES = 40.0
 
 def map_extent(grid_map: GridMap) -> tuple[float, float, float, float]:
     """(left, right, bottom, top) of a map in world metres, for imshow."""
+    _single(grid_map)
     h, w = grid_map.shape
     res = float(grid_map.resolution)
     x0, y0 = (float(v) for v in np.asarray(grid_map.origin))
@@ -47,6 +48,10 @@ def map_extent(grid_map: GridMap) -> tuple[float, float, float, float]:
 
 
 def _single(grid_map: GridMap) -> None:
+    if not isinstance(grid_map, GridMap):
+        raise ValueError(
+            f"plotting needs a GridMap, got {type(grid_map).__name__}"
+        )
     if grid_map.batch_shape:
         raise ValueError(
             f"plotting needs a single map, got batch shape "
@@ -134,9 +139,13 @@ def plot_roadmap(ax, nodes, neighbors, edge_mask, node_mask, **style):
     neighbors = np.asarray(neighbors)
     edge_mask = np.asarray(edge_mask, bool)
     node_mask = np.asarray(node_mask, bool)
-    n = nodes.shape[0]
     if nodes.ndim != 2 or nodes.shape[1] != 2:
         raise ValueError(f"nodes must be [N, 2], got shape {nodes.shape}")
+    n = nodes.shape[0]
+    if not np.issubdtype(neighbors.dtype, np.integer):
+        raise ValueError(
+            f"neighbors must be integer node indices, got {neighbors.dtype}"
+        )
     if neighbors.shape != edge_mask.shape or neighbors.shape[:1] != (n,):
         raise ValueError(
             f"neighbors {neighbors.shape} and edge_mask {edge_mask.shape} "
@@ -169,7 +178,9 @@ def plot_path(ax, waypoints, **style):
     Returns:
       The list of Line2D drawn.
     """
-    pts = np.asarray(waypoints, np.float64).reshape(-1, 2)
+    pts = np.asarray(waypoints, np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 2:
+        raise ValueError(f"waypoints must be [n, 2], got shape {pts.shape}")
     kwargs = {"color": "tab:red", "linewidth": 2.0}
     kwargs.update(style)
     return ax.plot(pts[:, 0], pts[:, 1], **kwargs)
@@ -186,8 +197,11 @@ def plot_start_goal(ax, start, goal):
     Returns:
       The two Line2D markers (start, goal).
     """
-    s = np.asarray(start, np.float64).reshape(2)
-    g = np.asarray(goal, np.float64).reshape(2)
+    s = np.asarray(start, np.float64)
+    g = np.asarray(goal, np.float64)
+    for name, point in (("start", s), ("goal", g)):
+        if point.shape != (2,):
+            raise ValueError(f"{name} must be (x, y), got shape {point.shape}")
     (ms,) = ax.plot(
         s[0], s[1], "o", color="tab:green", markersize=8, label="start"
     )

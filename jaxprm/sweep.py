@@ -318,6 +318,10 @@ class SweepSpec:
             raise ValueError("no maps: give maps (--map) or a scenario file")
         if not self.out:
             raise ValueError("no output folder: give out (--out DIR)")
+        for name in ("out", "compile_cache"):
+            problem = folder_problem(getattr(self, name))
+            if problem:
+                raise ValueError(f"{name}={getattr(self, name)}: {problem}")
         for name, lo, hi in (
             ("radius", 0.0, None),
             ("eta", 1.0, None),
@@ -380,6 +384,18 @@ class SweepSpec:
                 v = [list(x) if isinstance(x, tuple) else x for x in v]
             out[f.name] = v
         return out
+
+
+def folder_problem(path) -> str | None:
+    """Why `path` cannot become a folder ("F exists and is not a folder",
+    for it or its nearest existing parent F), or None (also for None)."""
+    if path is None:
+        return None
+    path = Path(path)
+    existing = next(p for p in (path, *path.parents) if p.exists())
+    if not existing.is_dir():
+        return f"{existing} exists and is not a folder"
+    return None
 
 
 def _no_duplicates(name, values) -> None:

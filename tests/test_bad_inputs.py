@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 import jaxprm
-from jaxprm import PlannerConfig, sweep
+from jaxprm import PlannerConfig, plot, sweep
 from jaxprm.cli import main
 from jaxprm.scenarios import load_scenarios
 
@@ -146,6 +146,12 @@ def _summary_row(**change) -> dict:
 def _with_x64(run):
     with jax.enable_x64(True):
         return run()
+
+
+def _axes():
+    from matplotlib.figure import Figure
+
+    return Figure().add_subplot()
 
 
 def _locked_sweep(w: Workspace):
@@ -530,6 +536,10 @@ CATALOGUE = [
                                np.ones((4, 1)), 0, 3, eta=0.5)),
     Bad("extract_path", "capacity < 1", V, "capacity=0 must be an int >= 1",
         lambda w: jaxprm.extract_path(np.array([4, 0, 1, 2]), 0, 3, 0)),
+    Bad("plot_map, plot_roadmap, plot_path, plot_start_goal, map_extent",
+        "inputs of the wrong kind or shape", V,
+        "waypoints must be [n, 2], got shape (3,)",
+        lambda w: plot.plot_path(_axes(), [1.0, 2.0, 3.0])),
     # Saved roadmaps (tests/test_replanning.py flips bytes of real ones).
     Bad("save_roadmap", "not a Roadmap", V,
         "save_roadmap needs a jaxprm.Roadmap",
@@ -593,6 +603,11 @@ CATALOGUE = [
         lambda w: main(["plan", str(w.yaml), "--start", *map(str, START),
                         "--goal", *map(str, GOAL),
                         "--out", str(w.file("o", "x"))])),
+    Bad("SweepSpec, CLI sweep", "an out or compile_cache folder that is a "
+        "file", V, "cc exists and is not a folder", lambda w: sweep.run_sweep(
+            dataclasses.replace(w.sweep_spec(w.dir / "sweep-cc"),
+                                compile_cache=str(w.file("cc", "x"))),
+            progress=False)),
     Bad(CLI, "an argument of the wrong type", "exit 2",
         "jaxprm: error: argument --nodes: invalid int value: 'many'",
         lambda w: w.cli_plan("--nodes", "many")),

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from jaxprm import plot
 from jaxprm.map_files import (
     MAX_PIXELS,
     classify_pixels,
@@ -19,7 +20,13 @@ from jaxprm.map_files import (
     save_movingai_map,
     save_ros_map,
 )
-from jaxprm.maps import MAX_MAP_SIDE, GridMap, pixel_to_world, sdf_at
+from jaxprm.maps import (
+    MAX_MAP_SIDE,
+    GridMap,
+    pixel_to_world,
+    sdf_at,
+    stack_maps,
+)
 
 MAPS = Path(__file__).resolve().parent.parent / "maps"
 
@@ -670,3 +677,35 @@ def test_plot_roadmap_path_and_markers():
         ax, nodes, np.full((n, 2), n), np.zeros((n, 2), bool), node_mask
     )
     assert len(empty.get_segments()) == 0
+
+
+@pytest.mark.parametrize(
+    "call, message",
+    [
+        (lambda ax, m: plot.plot_map(ax, np.zeros((5, 5))), "needs a GridMap"),
+        (lambda ax, m: plot.map_extent(stack_maps([m, m])), "single map"),
+        (
+            lambda ax, m: plot.plot_roadmap(
+                ax, 3.0, np.zeros((1, 1), int), np.ones((1, 1), bool), [1]
+            ),
+            r"nodes must be \[N, 2\], got shape \(\)",
+        ),
+        (
+            lambda ax, m: plot.plot_roadmap(
+                ax, np.zeros((2, 2)), [[1.5], [0.2]], [[1], [1]], [1, 1]
+            ),
+            "neighbors must be integer node indices",
+        ),
+        (lambda ax, m: plot.plot_path(ax, [1.0, 2.0]), r"waypoints must"),
+        (
+            lambda ax, m: plot.plot_start_goal(ax, [1, 2], [1, 2, 3]),
+            r"goal must be \(x, y\), got shape \(3,\)",
+        ),
+    ],
+)
+def test_plot_inputs_of_the_wrong_kind_raise(call, message):
+    from matplotlib.figure import Figure
+
+    grid = GridMap.from_occupancy(_occ())
+    with pytest.raises(ValueError, match=message):
+        call(Figure().add_subplot(), grid)
