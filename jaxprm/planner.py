@@ -149,10 +149,9 @@ class PlannerConfig:
         doors, gaps and aisles with room for the robot), after the
         corridor share and before the uniform one (a corridor share
         above 1 - medial_fraction leaves it fewer, spread over the whole
-        ridge); any method. Default 0
-        (the paper's sampling). Narrow doors are found at a few hundred
-        nodes; paths through ridge nodes keep to the middle of aisles, so
-        they are longer before smoothing.
+        ridge); any method. Default 0 (the paper's sampling). Narrow doors
+        are found at a few hundred nodes; paths through ridge nodes keep
+        to the middle of aisles, so they are longer before smoothing.
       neighbor_search: "auto" (default: the exact blocked search of
         `roadmap.dense_candidates`, its full-search fallback bounded by
         `full_search_rows`, the rest flagged), "dense" (the same,

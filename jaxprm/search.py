@@ -309,10 +309,11 @@ def _check_relax_inputs(nbr, weight, source, target, eta, max_sweeps, per_node):
             shown = w.reshape(-1)[np.argmax(bad.reshape(-1))]
             raise ValueError(f"weight={shown:g} must be > 0 (inf: no edge)")
     e = concrete_array(eta)
-    if e is not None and not np.all(np.isfinite(e) & (e >= 1)):
-        raise ValueError(
-            f"eta={float(np.ravel(e)[0]):g} must be finite and >= 1"
-        )
+    if e is not None:
+        good = np.ravel(np.isfinite(e) & (e >= 1))
+        if not good.all():
+            shown = np.ravel(e)[np.argmin(good)]
+            raise ValueError(f"eta={shown:g} must be finite and >= 1")
 
 
 def relax(
