@@ -12,10 +12,12 @@ shapes are fixed.
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .collision import CollisionField, points_free
 from .maps import GridMap, pixel_to_world
@@ -79,18 +81,38 @@ def medial_cells(sdf: jax.Array, radius) -> jax.Array:
     return ridge & (sdf >= radius)
 
 
+@functools.cache
+def z_order(h: int, w: int) -> np.ndarray:
+    """Row-major indices of the H x W cells, ordered by Morton code.
+
+    The code interleaves the bits of row and column, so the cells of
+    every aligned 2^k x 2^k block are consecutive.
+
+    Returns:
+      [H * W] int32, a permutation.
+    """
+    row, col = np.divmod(np.arange(h * w, dtype=np.int64), w)
+    code = np.zeros(h * w, np.int64)
+    for bit in range(max(h, w).bit_length()):
+        code |= ((row >> bit) & 1) << (2 * bit + 1)
+        code |= ((col >> bit) & 1) << (2 * bit)
+    return np.argsort(code, kind="stable").astype(np.int32)
+
+
 def sample_medial(
     key: jax.Array, grid_map: GridMap, radius, count: int, used=None
 ) -> tuple[jax.Array, jax.Array]:
     """`count` points spread over the cells of `medial_cells`.
 
-    The ridge cells, in row-major order, are cut into `used` equal runs
-    and one cell is drawn uniformly from each (stratified sampling), so
-    every stretch of 2 R / used consecutive ridge cells (R of them in
-    all) holds one of the first `used` points, and with `used` >= 2 R
-    every cell holds one. A short door or gap gets its share, where
-    independent draws could all miss it. Each point is a uniform position
-    inside its cell.
+    The ridge cells, in Z-order (`z_order`: nearby cells mostly come
+    together, in every direction), are cut into `used` equal runs and one
+    cell is drawn uniformly from each (stratified sampling), so every
+    stretch of 2 R / used consecutive ridge cells (R of them in all)
+    holds one of the first `used` points, and with `used` >= 2 R every
+    cell holds one. A short door or gap gets its share, where independent
+    draws could all miss it, and a ridge running along the columns as
+    many as one along the rows (in row-major order one row's cells would
+    share a run). Each point is a uniform position inside its cell.
 
     Args:
       used: [] int, 1 <= used <= count (traced; default count): how many
@@ -102,7 +124,8 @@ def sample_medial(
       where it has none the points are meaningless).
     """
     h, w = grid_map.shape
-    cells = medial_cells(grid_map.sdf, radius).reshape(-1)
+    order = jnp.asarray(z_order(h, w))
+    cells = medial_cells(grid_map.sdf, radius).reshape(-1)[order]
     cdf = jnp.cumsum(cells, dtype=jnp.int32)
     total = cdf[-1]
     key_cell, key_offset = jax.random.split(key)
@@ -115,7 +138,7 @@ def sample_medial(
     # The first cell whose running count exceeds the rank: ridge cell
     # number rank + 1.
     index = jnp.searchsorted(cdf, rank, side="right")
-    index = jnp.minimum(index, h * w - 1)
+    index = order[jnp.minimum(index, h * w - 1)]
     pixels = jnp.stack([index % w, index // w], axis=-1).astype(jnp.float32)
     offset = jax.random.uniform(key_offset, (count, 2), minval=-0.5, maxval=0.5)
     xy = pixel_to_world(grid_map, pixels + offset).astype(jnp.float32)

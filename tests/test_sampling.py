@@ -12,7 +12,12 @@ from oracle import ObstacleOracle
 
 import jaxprm
 from jaxprm.map_files import load_map, reference_problem
-from jaxprm.sampling import medial_cells, sample_medial, sample_nodes
+from jaxprm.sampling import (
+    medial_cells,
+    sample_medial,
+    sample_nodes,
+    z_order,
+)
 
 MAPS = Path(__file__).resolve().parent.parent / "maps"
 
@@ -67,13 +72,25 @@ def test_medial_points_lie_in_ridge_cells_and_cover_them():
 
 
 def _ridge_rank(grid, xy, radius=0.0):
-    """Each point's ridge cell, numbered in row-major order."""
+    """Each point's ridge cell, numbered in Z-order (the sampler's)."""
     cells = np.asarray(medial_cells(grid.sdf, radius))
     pixel = np.rint(np.asarray(jaxprm.world_to_pixel(grid, xy))).astype(int)
     flat = pixel[:, 1] * cells.shape[1] + pixel[:, 0]
-    ridge = np.flatnonzero(cells)
-    assert np.isin(flat, ridge).all()
-    return np.searchsorted(ridge, flat), ridge.size
+    order = z_order(*cells.shape)
+    ridge = order[cells.reshape(-1)[order]]  # ridge cells in Z-order
+    position = {int(c): i for i, c in enumerate(ridge)}
+    return np.array([position[int(c)] for c in flat]), ridge.size
+
+
+def test_z_order_visits_aligned_blocks_together():
+    order = z_order(4, 6)
+    assert sorted(order.tolist()) == list(range(24))
+    # Each aligned 2 x 2 block of the first 4 x 4 cells is 4 in a row.
+    row, col = np.divmod(order, 6)
+    first = order[(row < 4) & (col < 4)]
+    blocks = (first // 6 // 2) * 2 + first % 6 // 2
+    assert blocks.tolist() == sorted(blocks.tolist())
+    assert blocks.tolist() == [b for b in range(4) for _ in range(4)]
 
 
 def test_used_points_are_spread_over_the_whole_ridge():
