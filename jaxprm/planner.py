@@ -1372,6 +1372,8 @@ def prepare_batch(
     frac = _param_array("corridor_fraction", corridor_fraction, batch, float)
     _check_range("corridor_fraction", frac, lo=0.0, hi=1.0)
     straight = np.linalg.norm(goals - starts, axis=1)
+    # A non-finite endpoint is flagged in the plan; its defaults stay finite.
+    straight = np.where(np.isfinite(straight), straight, 0.0)
     if corridor_width is None:
         width = np.maximum(0.25 * straight, 1e-6)
     else:

@@ -485,6 +485,13 @@ def _replan_one(
     astar = cfg.method == "astar-prm"
     start = start.astype(jnp.float32)
     goal = goal.astype(jnp.float32)
+    # As in the planner: a non-finite endpoint is flagged invalid, and a
+    # finite stand-in keeps NaN and inf out of every returned array.
+    start_finite = jnp.all(jnp.isfinite(start))
+    goal_finite = jnp.all(jnp.isfinite(goal))
+    anchor = grid_map.origin.astype(jnp.float32)
+    start = jnp.where(start_finite, start, anchor)
+    goal = jnp.where(goal_finite, goal, anchor)
     field = field_if_supported(grid_map, cfg.window)
     certify = dict(
         trace_steps=cfg.trace_steps,
@@ -502,8 +509,8 @@ def _replan_one(
     still_free = points_free(grid_map, xy, p.radius, cfg.window, field=field)
     same = jnp.all(start == goal)
     valid = rm.node_valid & still_free
-    start_ok = still_free[0]
-    goal_ok = still_free[1] & ~same
+    start_ok = still_free[0] & start_finite
+    goal_ok = still_free[1] & ~same & goal_finite
     valid = valid.at[0].set(start_ok).at[1].set(goal_ok)
 
     # 2. Re-certify every old edge in the new map.

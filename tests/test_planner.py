@@ -654,3 +654,29 @@ def test_direct_edge_is_weighed_as_every_edge():
     want = jax.jit(roadmap.edge_weights)(grid_map, xy, nbr2, lengths, params.mu)
     np.testing.assert_allclose(weight2[0, 1], want[0, 1], rtol=1e-6)
     assert float(want[0, 1]) > 1.01 * float(lengths[0, 1])  # mu counts
+
+
+def test_non_finite_endpoints_reach_no_roadmap_node(room):
+    """With the default corridor width (a quarter of the start-goal
+    distance, not finite here) a NaN or inf endpoint is flagged and its
+    roadmap, paths and lengths stay finite; the other problems plan as
+    without it."""
+    grid_map, _ = room
+    starts, goals = np.array([START] * 10), np.array([GOAL] * 10)
+    starts[3] = (np.nan, 2.0)
+    goals[7] = (np.inf, 3.0)
+    keys = jax.random.split(jax.random.key(0), 10)
+    out = plan_batch(grid_map, starts, goals, keys, cfg(), radius=RADIUS)
+    status = np.asarray(out.status)
+    assert status[3] & Status.INVALID_START
+    assert status[7] & Status.INVALID_GOAL
+    for arr in (out.roadmap.nodes, out.raw_path, out.path):
+        assert np.isfinite(np.asarray(arr)).all()
+    same = plan_ten(grid_map, 0, "astar-prm")
+    rows = np.array([i for i in range(10) if i not in (3, 7)])
+    for got, want in zip(
+        jax.tree.leaves(out), jax.tree.leaves(same), strict=True
+    ):
+        np.testing.assert_array_equal(
+            np.asarray(got)[rows], np.asarray(want)[rows]
+        )

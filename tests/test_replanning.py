@@ -560,3 +560,30 @@ def test_roadmap_file_errors(scene, tmp_path):
             continue
         _same_roadmap(got, rm)
     assert refused > 100
+
+
+def test_non_finite_endpoints_reach_no_replanned_array(scene, replanned):
+    starts, goals = np.array([START] * B), np.array([GOAL] * B)
+    starts[0] = (np.inf, 1.0)
+    goals[1] = (np.nan, 3.0)
+    keys = jax.random.split(jax.random.key(1), B)
+    out = replan_batch(
+        scene["first"].roadmap,
+        scene["new"],
+        starts,
+        goals,
+        keys,
+        CONFIG,
+        previous_maps=scene["map"],
+        radius=RADIUS,
+    )
+    status = np.asarray(out.plan.status)
+    assert status[0] & Status.INVALID_START
+    assert status[1] & Status.INVALID_GOAL
+    assert not np.asarray(out.plan.success)[:2].any()
+    for arr in (out.roadmap.nodes, out.plan.raw_path, out.plan.path):
+        assert np.isfinite(np.asarray(arr)).all()
+    for got, want in zip(
+        jax.tree.leaves(out), jax.tree.leaves(replanned), strict=True
+    ):
+        np.testing.assert_array_equal(np.asarray(got)[2:], np.asarray(want)[2:])
