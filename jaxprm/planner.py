@@ -646,13 +646,15 @@ class _NoCheck(NamedTuple):
     overflow: bool = False
 
 
-def _lazy_weights(xy, nbr, resolution):
-    """Edge lengths of a roadmap that is not collision-checked yet."""
+def _lazy_weights(grid_map, xy, nbr, mu):
+    """Edge weights (Eq. 2's clearance-weighted lengths, as every method's)
+    of a roadmap that is not collision-checked yet."""
     n = nbr.shape[0]
     xy_pad = jnp.concatenate([xy, jnp.zeros((1, 2), xy.dtype)])
     length = roadmap.segment_length(xy[:, None, :], xy_pad[nbr])
-    ok = (nbr < n) & (length > 1e-3 * resolution)
-    return jnp.where(ok, length, jnp.inf)
+    ok = (nbr < n) & (length > 1e-3 * grid_map.resolution)
+    weight = roadmap.edge_weights(grid_map, xy, nbr, length, mu)
+    return jnp.where(ok, weight, jnp.inf)
 
 
 def _lazy_search(grid_map, xy, nbr, weight, radius, priority, config, field):
@@ -818,7 +820,7 @@ def _plan_one(key, grid_map, start, goal, params: PlanParams, config):
         nbr, _ = roadmap.select_neighbors(
             cand, cand_dist, h, k_node, config.k_max, score_weight
         )
-        weight = _lazy_weights(xy, nbr, grid_map.resolution)
+        weight = _lazy_weights(grid_map, xy, nbr, params.mu)
         edge_check = None
     elif config.select == "free":
         # Certify every candidate, then score only the free ones; weigh

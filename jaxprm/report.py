@@ -22,6 +22,8 @@ This module reads files and draws with matplotlib (imported only by
 
 from __future__ import annotations
 
+import collections
+import hashlib
 import math
 import os
 import shutil
@@ -400,6 +402,18 @@ def _stem(path: str) -> str:
     return Path(path).stem or "map"
 
 
+def _file_stems(map_paths) -> dict[str, str]:
+    """A figure-file stem per map: its file stem, or, where two maps share
+    one (a/room.yaml, b/room.npy), that stem and 8 hex digits of the path."""
+    stems = {p: _stem(p) for p in map_paths}
+    counts = collections.Counter(stems.values())
+    out = {}
+    for p, s in stems.items():
+        digest = hashlib.sha1(p.encode()).hexdigest()[:8]
+        out[p] = s if counts[s] == 1 else f"{s}-{digest}"
+    return out
+
+
 def _load_rows(results_csv):
     paths = (
         [results_csv]
@@ -486,8 +500,11 @@ def make_figures(results_csv, out_dir, maps=None) -> list[Path]:
         fig.savefig(os.fspath(path), dpi=100)
         written.append(path)
 
-    for (map_path,), map_rows in _group(rows, ["map"]).items():
+    groups = _group(rows, ["map"])
+    file_stems = _file_stems([map_path for (map_path,) in groups])
+    for (map_path,), map_rows in groups.items():
         stem = _stem(map_path)
+        file_stem = file_stems[map_path]
         gm = maps.get(map_path)
         if gm is None:
             gm = _find_map(map_path, sources)
@@ -513,11 +530,11 @@ def make_figures(results_csv, out_dir, maps=None) -> list[Path]:
             safe = "".join(
                 ch if ch.isalnum() or ch in "-_." else "_" for ch in name
             )
-            save(fig, f"fig3_{stem}_{safe}.png")
+            save(fig, f"fig3_{file_stem}_{safe}.png")
         for trend in _TRENDS:
             xs, panels = (ns, ks) if trend[1] == "n_nodes" else (ks, ns)
             fig = _trend(series, stem, trend, xs, panels)
-            save(fig, f"{trend[4]}_{stem}.png")
+            save(fig, f"{trend[4]}_{file_stem}.png")
     return written
 
 

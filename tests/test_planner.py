@@ -616,6 +616,27 @@ def test_lazy_prm_drops_colliding_edges(room):
     )
 
 
+def test_lazy_prm_weighs_edges_with_the_clearance_potential(room):
+    """mu > 0 weighs Lazy PRM's edges as PRM's: the same costs, and costs
+    above the mu = 0 lengths."""
+    grid_map, _ = room
+    keys = jax.random.split(jax.random.key(3), 10)
+
+    def costs(method, mu):
+        res = plan_batch(
+            grid_map, [START] * 10, [GOAL] * 10, keys, cfg(method=method),
+            radius=RADIUS, mu=mu,
+        )  # fmt: skip
+        return np.asarray(res.success), np.asarray(res.cost)
+
+    ok, lazy = costs("lazy-prm", 2.0)
+    prm_ok, prm = costs("prm", 2.0)
+    assert ok.sum() >= 7 and np.array_equal(ok, prm_ok)
+    np.testing.assert_allclose(lazy[ok], prm[ok], rtol=1e-5)
+    _, plain = costs("lazy-prm", 0.0)
+    assert (lazy[ok] > plain[ok] * 1.01).all()
+
+
 def test_direct_edge_is_weighed_as_every_edge():
     # A free room: the start-goal edge is certified and takes the start's
     # empty slot, weighed with the clearance potential (mu > 0) as

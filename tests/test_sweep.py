@@ -743,3 +743,12 @@ def test_distinct_grid_values_give_distinct_rows(tmp_path):
     rows = [r for g in sweep.build_groups(spec) for r in g.rows]
     assert len(rows) == 2 * 2 * 3 * 2
     assert len({r["row_id"] for r in rows}) == len(rows)
+
+
+def test_maps_of_one_file_name_get_distinct_figure_names():
+    stems = report._file_stems(["a/room.yaml", "b/room.npy", "c/hall.map"])
+    assert stems["c/hall.map"] == "hall"
+    assert stems["a/room.yaml"] != stems["b/room.npy"]
+    assert all(
+        stems[p].startswith("room-") for p in ("a/room.yaml", "b/room.npy")
+    )
