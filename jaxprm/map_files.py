@@ -608,15 +608,16 @@ def _as_occupancy(occupancy, what: str) -> np.ndarray:
 # ROS map_server YAML.
 
 
-class _RosYamlLoader(yaml.SafeLoader):
+class NumberYamlLoader(yaml.SafeLoader):
     """PyYAML's safe loader that also reads exponent floats without a dot.
 
     PyYAML follows YAML 1.1, where `5e-2` and `1e3` are strings; ROS's
-    map_server (yaml-cpp, YAML 1.2) reads them as numbers, and so do we.
+    map_server (yaml-cpp, YAML 1.2) reads them as numbers, and so do we,
+    in map, sweep and option YAML alike.
     """
 
 
-_RosYamlLoader.add_implicit_resolver(
+NumberYamlLoader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
     re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
     list("-+0123456789"),
@@ -635,7 +636,7 @@ def yaml_error_text(err: yaml.YAMLError) -> str:
     return f"{where}{problem}" + (f" ({context})" if context else "")
 
 
-def read_yaml_file(path: Path, loader=yaml.SafeLoader):
+def read_yaml_file(path: Path, loader=NumberYamlLoader):
     """Parses a YAML file.
 
     Raises:
@@ -653,7 +654,7 @@ def read_yaml_file(path: Path, loader=yaml.SafeLoader):
 
 
 def _read_ros_yaml(path: Path) -> _RosMeta:
-    doc = read_yaml_file(path, _RosYamlLoader)
+    doc = read_yaml_file(path)
     if not isinstance(doc, dict):
         raise ValueError(
             f"{path}: map YAML must be a mapping of keys, got "

@@ -118,8 +118,28 @@ def describe(status) -> list[str]:
 
     Returns:
       One sentence per set bit, in bit order; empty for a clean plan.
+
+    Raises:
+      ValueError: for a batch of statuses (describe each), or a value that
+        is not an integer status: negative, bool, fractional or with a bit
+        no `Status` has.
     """
-    value = int(np.asarray(status))
+    arr = np.asarray(status)
+    if arr.shape != ():
+        raise ValueError(
+            f"describe takes one status, got shape {arr.shape}; use "
+            "[describe(s) for s in result.status]"
+        )
+    known = sum(int(bit) for bit in Status)
+    value = arr.item()
+    if (
+        isinstance(value, bool)
+        or not float(value).is_integer()
+        or not 0 <= value <= known
+        or int(value) & ~known
+    ):
+        raise ValueError(f"status={status!r} is not a Status value")
+    value = int(value)
     return [text for bit, text in _STATUS_TEXT.items() if value & bit]
 
 
@@ -425,7 +445,8 @@ class PlanResult(NamedTuple):
         """The final path of problem i as an (n, 2) numpy array, metres.
 
         Args:
-          i: batch index; None for a single (unbatched) result.
+          i: batch index (negative counts from the end); None for a single
+            (unbatched) result.
 
         Returns:
           Start to goal; shape (0, 2) when the plan did not succeed.
@@ -443,6 +464,17 @@ class PlanResult(NamedTuple):
 def _host_path(points, count, success, i):
     points, count, success = (np.asarray(x) for x in (points, count, success))
     if i is not None:
+        if points.ndim != 3:
+            raise ValueError(
+                f"a single (unbatched) result takes no index, got i={i!r}"
+            )
+        b = points.shape[0]
+        if (
+            not isinstance(i, int | np.integer)
+            or isinstance(i, bool)
+            or not -b <= i < b
+        ):
+            raise ValueError(f"i={i!r} must be an int in [-{b}, {b})")
         points, count, success = points[i], count[i], success[i]
     elif points.ndim != 2:
         raise ValueError("a batched result needs an index: waypoints(i)")

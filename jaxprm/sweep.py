@@ -90,6 +90,7 @@ import yaml
 
 from . import planner, sharding, xla_options
 from .map_files import (
+    NumberYamlLoader,
     load_map,
     read_yaml_file,
     reference_problem,
@@ -1385,7 +1386,7 @@ def parse_options(items: Sequence[str]) -> dict[str, Any]:
         if not sep or not name.strip():
             raise ValueError(f"--option {item!r} must be NAME=VALUE")
         try:
-            options[name.strip()] = yaml.safe_load(text)
+            options[name.strip()] = yaml.load(text, Loader=NumberYamlLoader)
         except yaml.YAMLError as err:
             raise ValueError(
                 f"--option {item!r}: the value is not YAML "

@@ -154,6 +154,14 @@ def _axes():
     return Figure().add_subplot()
 
 
+def _planned(w: Workspace):
+    """A small single plan, made once."""
+    if not hasattr(w, "one_plan"):
+        config = PlannerConfig(n_nodes=64, k_max=8, smoothing="none")
+        w.one_plan = jaxprm.plan(w.map, START, GOAL, w.key, config)
+    return w.one_plan
+
+
 def _locked_sweep(w: Workspace):
     out = w.dir / "sweep-locked"
     out.mkdir(exist_ok=True)
@@ -213,6 +221,13 @@ CATALOGUE = [
     Bad("plan", "a batched map", V, "plan needs a single (unbatched) GridMap",
         lambda w: jaxprm.plan(jaxprm.stack_maps([w.map]), START, GOAL,
                               w.key, w.config)),
+    Bad("describe", "a batch of statuses, or a value no Status has", V,
+        "status=512 is not a Status value",
+        lambda w: jaxprm.describe(512)),
+    Bad("PlanResult.waypoints, raw_waypoints",
+        "an index on a single result, or one out of range or not an int", V,
+        "a single (unbatched) result takes no index, got i=0",
+        lambda w: _planned(w).waypoints(0)),
     # plan / plan_batch: traced parameters.
     Bad("plan, plan_batch", "k < 1", V, "k=0 must be >= 1",
         lambda w: w.plan(k=0)),

@@ -752,3 +752,12 @@ def test_maps_of_one_file_name_get_distinct_figure_names():
     assert all(
         stems[p].startswith("room-") for p in ("a/room.yaml", "b/room.npy")
     )
+
+
+def test_exponents_without_a_dot_are_numbers_in_sweep_yaml(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text("maps: [m.yaml]\nradius: [5e-1, 1e-1]\nout: o\n")
+    assert sweep.load_sweep_yaml(path).radius == (0.5, 0.1)
+    assert sweep.parse_options(["medial_fraction=2e-1"]) == {
+        "medial_fraction": 0.2
+    }
