@@ -262,10 +262,13 @@ def signed_distance_field(occupancy: jax.Array) -> jax.Array:
     return jnp.where(occupancy, -neg, pos)
 
 
-def check_single_map(grid_map, api: str) -> None:
+def check_single_map(
+    grid_map, api: str, hint: str = "vmap over the maps instead"
+) -> None:
     """Raises ValueError unless `grid_map` is one unbatched `GridMap`.
 
-    api: the function's name, for the message.
+    api: the function's name, for the message; hint: what to do with a
+    batch.
     """
     if not isinstance(grid_map, GridMap):
         raise ValueError(
@@ -274,7 +277,7 @@ def check_single_map(grid_map, api: str) -> None:
     if grid_map.batch_shape:
         raise ValueError(
             f"{api} needs a single (unbatched) GridMap, got batch shape "
-            f"{grid_map.batch_shape} (vmap over the maps instead)"
+            f"{grid_map.batch_shape} ({hint})"
         )
 
 

@@ -31,7 +31,7 @@ from matplotlib.collections import LineCollection
 from matplotlib.colors import TwoSlopeNorm
 from matplotlib.figure import Figure
 
-from .maps import GridMap
+from .maps import GridMap, check_single_map
 
 # Tallest figure the renderers draw, inches (a 30000 x 1 map would otherwise
 # ask for millions of pixels); the map is then drawn narrower.
@@ -48,15 +48,7 @@ def map_extent(grid_map: GridMap) -> tuple[float, float, float, float]:
 
 
 def _single(grid_map: GridMap) -> None:
-    if not isinstance(grid_map, GridMap):
-        raise ValueError(
-            f"plotting needs a GridMap, got {type(grid_map).__name__}"
-        )
-    if grid_map.batch_shape:
-        raise ValueError(
-            f"plotting needs a single map, got batch shape "
-            f"{grid_map.batch_shape}; index the batch first"
-        )
+    check_single_map(grid_map, "plotting", "index the batch first")
 
 
 def plot_map(ax, grid_map: GridMap, *, show_sdf: bool = False):

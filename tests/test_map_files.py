@@ -683,7 +683,10 @@ def test_plot_roadmap_path_and_markers():
     "call, message",
     [
         (lambda ax, m: plot.plot_map(ax, np.zeros((5, 5))), "needs a GridMap"),
-        (lambda ax, m: plot.map_extent(stack_maps([m, m])), "single map"),
+        (
+            lambda ax, m: plot.map_extent(stack_maps([m, m])),
+            r"single \(unbatched\) GridMap.*index the batch first",
+        ),
         (
             lambda ax, m: plot.plot_roadmap(
                 ax, 3.0, np.zeros((1, 1), int), np.ones((1, 1), bool), [1]
