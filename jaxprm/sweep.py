@@ -257,8 +257,12 @@ class SweepSpec:
         # A repeated grid value repeats rows: same inputs, same row_id, and a
         # results file that fails its own validation. (Repeated problems are
         # distinct rows: they are labelled by position.)
-        for name in ("maps", "methods", "heuristics", "nodes", "k", "seeds"):
+        for name in ("methods", "heuristics", "nodes", "k", "seeds"):
             _no_duplicates(name, getattr(self, name))
+        # One file named twice (a.yaml, ./sub/../a.yaml, its absolute path).
+        _no_duplicates(
+            "maps", [str(Path(m).resolve()) for m in self.maps], self.maps
+        )
         for name in TRACED:
             _no_duplicates(name, getattr(self, name))
         self.pairs_px = _pairs("pairs_px", self.pairs_px)
@@ -399,15 +403,20 @@ def folder_problem(path) -> str | None:
     return None
 
 
-def _no_duplicates(name, values) -> None:
-    """Raises ValueError naming `name` and the first value given twice."""
+def _no_duplicates(name, values, given=None) -> None:
+    """Raises ValueError naming `name` and the first value given twice.
+
+    given: the values as the user wrote them, for the message (default
+    `values`).
+    """
+    given = values if given is None else given
     seen = set()
-    for v in values:
+    for v, shown in zip(values, given, strict=True):
         # 0.0 == -0.0 and 1 == 1.0: one value, whatever its spelling.
         if v in seen:
             raise ValueError(
-                f"{name}={list(values)} repeats {v!r}; each value of a grid "
-                "must be given once"
+                f"{name}={list(given)} repeats {shown!r}; each value of a "
+                "grid must be given once"
             )
         seen.add(v)
 

@@ -761,3 +761,13 @@ def test_exponents_without_a_dot_are_numbers_in_sweep_yaml(tmp_path):
     assert sweep.parse_options(["medial_fraction=2e-1"]) == {
         "medial_fraction": 0.2
     }
+
+
+def test_one_map_named_twice_is_refused(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "sub").mkdir()
+    absolute = str(tmp_path / "a.map")
+    for twice in (absolute, "sub/../a.map"):
+        with pytest.raises(ValueError, match="repeats") as info:
+            sweep.SweepSpec(maps=["a.map", twice], out="out")
+        assert str(info.value).startswith("maps=['a.map', ")
