@@ -66,7 +66,13 @@ import numpy as np
 import yaml
 from PIL import Image
 
-from .maps import MAX_MAP_SIDE, GridMap, check_origin, check_resolution
+from .maps import (
+    MAX_MAP_SIDE,
+    GridMap,
+    check_origin,
+    check_resolution,
+    check_single_map,
+)
 
 # Largest map accepted from any file, in cells (decompression-bomb guard).
 MAX_PIXELS = 100_000_000
@@ -399,11 +405,7 @@ def save_ros_map(
         )
     if isinstance(grid_map_or_occupancy, GridMap):
         gm = grid_map_or_occupancy
-        if gm.batch_shape:
-            raise ValueError(
-                f"save_ros_map needs a single map, got batch shape "
-                f"{gm.batch_shape}"
-            )
+        check_single_map(gm, "save_ros_map", "index the batch first")
         occ = np.asarray(gm.occupancy)
         if resolution is None:
             resolution = float(gm.resolution)

@@ -42,7 +42,7 @@ from . import (
     xla_options,
 )
 from .collision import PATH_EXACT_CHUNK, certify_segments, field_if_supported
-from .maps import GridMap, map_fingerprint, stack_maps
+from .maps import GridMap, check_single_map, map_fingerprint, stack_maps
 from .sampling import sample_nodes
 
 METHODS = ("astar-prm", "prm", "lazy-prm")
@@ -1697,8 +1697,7 @@ def plan(
     """
     config = PlannerConfig() if config is None else config
     config = _with_keep_roadmap(config, keep_roadmap)
-    if not isinstance(grid_map, GridMap) or grid_map.batch_shape:
-        raise ValueError("plan needs a single (unbatched) GridMap")
+    check_single_map(grid_map, "plan", "plan_batch takes a batch")
     start = _as_points("start", start, None)
     goal = _as_points("goal", goal, None)
     for name, p in (("start", start), ("goal", goal)):

@@ -62,7 +62,7 @@ import numpy as np
 
 from . import roadmap, search, sharding, xla_options
 from .collision import certify_segments, field_if_supported, points_free
-from .maps import GridMap, map_fingerprint
+from .maps import GridMap, check_single_map, map_fingerprint
 from .planner import (
     PlannerConfig,
     PlanResult,
@@ -988,8 +988,7 @@ def replan(
     config = ReplanConfig() if config is None else config
     if not isinstance(config, ReplanConfig):
         raise ValueError("config must be a ReplanConfig")
-    if not isinstance(grid_map, GridMap) or grid_map.batch_shape:
-        raise ValueError("replan needs a single (unbatched) GridMap")
+    check_single_map(grid_map, "replan", "replan_batch takes a batch")
     if previous_map is not None and (
         not isinstance(previous_map, GridMap) or previous_map.batch_shape
     ):
