@@ -239,7 +239,8 @@ def _smooth_one(
 
 
 def differentiable_adam():
-    """smooth_path's default adam with eps_root, for outer gradients.
+    """smooth_path's default adam on the warehouse paths (0.1 m: their
+    waypoints lie more than 3 m apart) with eps_root, for outer gradients.
 
     optax.adam divides by sqrt(v); the pinned endpoints have v = 0, where
     sqrt has an infinite derivative, and reverse mode through the update
@@ -1236,7 +1237,8 @@ def write_table(problems, summary, tune, meta, path):
         'certified (`certified_bspline`, as `smoothing="bspline"` runs '
         "it); gradient: "
         f"resample to {meta['waypoints']} waypoints, {meta['steps']} adam "
-        "steps of 0.1 m, DEFAULT_WEIGHTS (w1, w2, w3) = (1, 16, 4), radius "
+        "steps of the default size (0.1 m, or a thirtieth of the waypoint "
+        "spacing where that is smaller), DEFAULT_WEIGHTS (w1, w2, w3) = (1, 16, 4), radius "
         "= planner radius. Both are certified segment by segment "
         "(`certify_segments`, planner radius); a path that fails falls back "
         "to the shortcut path (column *fallback*).",

@@ -108,15 +108,20 @@ _PLAN_FLAG_FIELDS = {
 def _smoothing_settings(config, rate) -> dict:
     """The smoother's settings for `jaxprm plan`'s JSON: the gradient
     smoother's steps and Adam step (metres; `rate`, the --smoothing-rate
-    flag, or the default optimizer's), the B-spline's rounds; None where
-    the chosen smoother does not use the setting."""
-    from .smoothing import DEFAULT_LEARNING_RATE
+    flag, or the default optimizer's rule, which scales the step with the
+    path), the B-spline's rounds; None where the chosen smoother does not
+    use the setting."""
+    from .smoothing import DEFAULT_LEARNING_RATE, DEFAULT_STEP_PER_SPACING
 
     gradient = config.smoothing == "gradient"
-    rate = DEFAULT_LEARNING_RATE if rate is None else rate
+    rule = (
+        f"min({DEFAULT_LEARNING_RATE:g}, waypoint spacing / "
+        f"{1 / DEFAULT_STEP_PER_SPACING:g})"
+    )
     return {
         "smoothing_steps": config.smoothing_steps if gradient else None,
         "smoothing_rate": rate if gradient else None,
+        "smoothing_rate_default": rule if gradient and rate is None else None,
         "bspline_rounds": (
             config.bspline_rounds if config.smoothing == "bspline" else None
         ),
@@ -297,7 +302,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--smoothing-rate",
         type=float,
         metavar="M",
-        help="Adam step size of the gradient smoother, metres (default 0.1)",
+        help="Adam step size of the gradient smoother, metres (default: "
+        "0.1, or a thirtieth of the waypoint spacing where that is smaller)",
     )
     p.add_argument(
         "--option",

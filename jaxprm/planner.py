@@ -29,7 +29,6 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 
 from . import (
     collision,
@@ -203,9 +202,10 @@ class PlannerConfig:
       smoothing_steps: optimiser steps of the gradient smoother.
       bspline_rounds: rounds of the "bspline" smoother (each moves every
         interior waypoint once, where its new segments are certified).
-      optimizer: an `optax.GradientTransformation` (default adam with
-        `smoothing.DEFAULT_LEARNING_RATE`); compared by identity, so reuse
-        one object to avoid recompiles.
+      optimizer: an `optax.GradientTransformation` (default
+        `smoothing.default_optimizer`: Adam with a step of 0.1 m, or a
+        thirtieth of the waypoint spacing on shorter paths); compared by
+        identity, so reuse one object to avoid recompiles.
       keep_roadmap: return the roadmap in the result.
       batch_chunk: the most problems vmapped together (default 32). A
         larger batch runs as a loop over chunks of equal size inside the
@@ -576,14 +576,11 @@ def _smoother(config):
             )
 
         if config.smoothing == "gradient":
-            optimizer = config.optimizer
-            if optimizer is None:
-                optimizer = optax.adam(smoothing.DEFAULT_LEARNING_RATE)
             # The optimiser's own scores of its input and best iterate.
             out = smoothing.smooth_path(
                 before,
                 grid_map,
-                optimizer=optimizer,
+                optimizer=config.optimizer,
                 steps=config.smoothing_steps,
                 weights=weights,
                 radius=radius,

@@ -98,6 +98,13 @@ DEFAULT_SOFTNESS = 0.25
 # steps can move a waypoint 20 m (0.02 leaves the warehouse paths 5 m
 # longer after 200 steps, 0.2 gains 1 m more; see DEFAULT_WEIGHTS).
 DEFAULT_LEARNING_RATE = 0.1
+# The default step is at most this share of the mean waypoint spacing, so
+# it scales down with short paths: a 0.1 m step on waypoints under a metre
+# apart raises the cost more in its first steps than 200 steps win back
+# (the input comes back unchanged). A thirtieth lowered the cost at every
+# scale tried (paths of 1.8 m to 1 km); the cap binds from a spacing of
+# 3 m, e.g. on every warehouse path longer than 381 m at M = 128.
+DEFAULT_STEP_PER_SPACING = 1.0 / 30.0
 
 
 class SmoothingWeights(NamedTuple):
@@ -404,8 +411,9 @@ def smooth_path(
       waypoints: [M, 2] float32 world metres, M >= 2 static; for instance
         `resample_path(points, count, M)`.
       grid_map: a single map.
-      optimizer: static; default `optax.adam(DEFAULT_LEARNING_RATE)`, with
-        a step of 0.1 m.
+      optimizer: static; default `default_optimizer(waypoints)`: Adam
+        with a step of 0.1 m, or a thirtieth of the mean waypoint spacing
+        where that is smaller (`default_step`).
       steps: static number of iterations (>= 0).
       weights: `SmoothingWeights` (traced).
       radius: [] robot radius in metres (traced).
@@ -465,20 +473,39 @@ def smooth_path(
     return out._replace(metrics=figures)
 
 
+def default_step(waypoints: jax.Array) -> jax.Array:
+    """The default Adam step (metres) for `waypoints` [M, 2]: the smaller of
+    `DEFAULT_LEARNING_RATE` and `DEFAULT_STEP_PER_SPACING` times the mean
+    distance between consecutive waypoints (`DEFAULT_LEARNING_RATE` where
+    that distance is not finite). Returns a [] array of the waypoints'
+    dtype; no gradient flows through it."""
+    q = jax.lax.stop_gradient(jnp.asarray(waypoints))
+    spacing = jnp.mean(jnp.linalg.norm(q[1:] - q[:-1], axis=-1))
+    cap = jnp.asarray(DEFAULT_LEARNING_RATE, q.dtype)
+    step = jnp.minimum(cap, DEFAULT_STEP_PER_SPACING * spacing)
+    return jnp.where(jnp.isfinite(step), step, cap)
+
+
+def default_optimizer(waypoints: jax.Array) -> optax.GradientTransformation:
+    """`optax.adam(default_step(waypoints))`: the smoother's default."""
+    return optax.adam(default_step(waypoints))
+
+
 def _minimise(waypoints, cost, optimizer, steps: int) -> SmoothResult:
     """The optimisation loop of `smooth_path` for any cost of [M, 2] points.
 
     Args:
       waypoints: [M, 2] initial waypoints (their dtype is kept).
       cost: waypoints -> [] cost; called with the endpoints pinned.
-      optimizer: an `optax.GradientTransformation` or None (adam).
+      optimizer: an `optax.GradientTransformation` or None
+        (`default_optimizer(waypoints)`).
       steps: static number of iterations (>= 0).
 
     Returns:
       `SmoothResult`, as `smooth_path` describes it.
     """
     if optimizer is None:
-        optimizer = optax.adam(DEFAULT_LEARNING_RATE)
+        optimizer = default_optimizer(waypoints)
     # Never accept a non-finite update: the state would stay non-finite.
     tx = optax.apply_if_finite(optimizer, max_consecutive_errors=steps + 1)
     dtype = waypoints.dtype

@@ -75,15 +75,19 @@ def test_plan_writes_json_and_png(small_map, tmp_path, capsys):
 def test_plan_json_records_the_smoothers_settings():
     assert _smoothing_settings(PlannerConfig(), None) == {
         "smoothing_steps": 200,
-        "smoothing_rate": 0.1,
+        "smoothing_rate": None,
+        "smoothing_rate_default": "min(0.1, waypoint spacing / 30)",
         "bspline_rounds": None,
     }
     gradient = PlannerConfig(smoothing_steps=50)
-    assert _smoothing_settings(gradient, 0.2)["smoothing_rate"] == 0.2
+    chosen = _smoothing_settings(gradient, 0.2)
+    assert chosen["smoothing_rate"] == 0.2
+    assert chosen["smoothing_rate_default"] is None
     bspline = PlannerConfig(smoothing="bspline", bspline_rounds=32)
     assert _smoothing_settings(bspline, None) == {
         "smoothing_steps": None,
         "smoothing_rate": None,
+        "smoothing_rate_default": None,
         "bspline_rounds": 32,
     }
 

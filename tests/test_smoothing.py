@@ -27,6 +27,7 @@ from jaxprm.smoothing import (
     _field_from_table,
     bspline_path,
     certified_bspline,
+    default_step,
     inverse_clearance,
     resample_keeping_vertices,
     resample_path,
@@ -345,7 +346,7 @@ def test_smooth_path_detour_gets_shorter_and_stays_free():
     pts = detour_path()
     assert oracle.path_distance(pts) > radius
     q = resample_jit(pts, len(pts), M)
-    # The defaults: DEFAULT_WEIGHTS and adam(DEFAULT_LEARNING_RATE).
+    # The defaults: DEFAULT_WEIGHTS and adam(default_step(q)).
     out = smooth_jit(q, grid_map, radius, DEFAULT_WEIGHTS)
     assert isinstance(out, SmoothResult)
     assert oracle.path_distance(np.asarray(out.waypoints)) > radius
@@ -368,8 +369,54 @@ def test_smooth_path_detour_gets_shorter_and_stays_free():
     )
 
 
+def test_default_step_scales_with_the_waypoint_spacing():
+    def np_step(q):
+        spacing = np.linalg.norm(np.diff(q, axis=0), axis=1).mean()
+        return np.float32(min(0.1, spacing / 30.0))
+
+    step = jax.jit(default_step)
+    for spacing in (0.3, 2.9, 3.0, 9.0):
+        q = np.zeros((M, 2), np.float32)
+        q[:, 0] = spacing * np.arange(M)
+        np.testing.assert_allclose(step(q), np_step(q), rtol=1e-6)
+    assert float(step(q)) == np.float32(0.1)  # the cap, exactly
+    rng = np.random.default_rng(0)
+    q = rng.uniform(0, 2, (M, 2)).astype(np.float32)
+    np.testing.assert_allclose(step(q), np_step(q), rtol=1e-6)
+    assert float(step(np.ones((M, 2), np.float32))) == 0.0
+    q[3] = np.nan
+    assert float(step(q)) == np.float32(0.1)
+
+
+@pytest.mark.parametrize("resolution", [0.05, 4.0])
+def test_default_smoother_works_at_every_scale(resolution):
+    """The detour problem at 1/20 and 4 times its size: the default step
+    (a thirtieth of the spacing, at most 0.1 m) smooths both; a fixed 0.1 m
+    step overshoots the small one and returns its input."""
+    _, occ = detour_map()
+    grid_map = GridMap.from_occupancy(occ, resolution)
+    oracle = ObstacleOracle(occ, resolution)
+    radius = 0.3 * resolution
+    q = resample_jit(detour_path() * resolution, 5, M)
+    out = smooth_jit(q, grid_map, radius)
+    assert float(out.cost_after) < 0.9 * float(out.cost_before)
+    assert oracle.path_distance(np.asarray(out.waypoints)) > radius
+    np.testing.assert_array_equal(np.asarray(out.waypoints[0]), q[0])
+    np.testing.assert_array_equal(np.asarray(out.waypoints[-1]), q[-1])
+    # The default is adam at default_step(q).
+    same = smooth_jit(
+        q, grid_map, radius, optimizer=optax.adam(float(default_step(q)))
+    )
+    np.testing.assert_allclose(same.waypoints, out.waypoints, rtol=1e-5)
+    fixed = smooth_jit(q, grid_map, radius, optimizer=optax.adam(0.1))
+    if resolution < 1.0:
+        assert float(fixed.cost_after) == float(fixed.cost_before)
+    else:
+        np.testing.assert_array_equal(fixed.waypoints, out.waypoints)
+
+
 OPTIMIZERS = {
-    # None: the default, optax.adam(DEFAULT_LEARNING_RATE).
+    # None: the default, optax.adam(default_step(q)).
     "adam": None,
     # Starts far too large (it overshoots), then decays.
     "sgd_schedule": optax.sgd(
