@@ -1238,10 +1238,10 @@ def write_table(problems, summary, tune, meta, path):
         "it); gradient: "
         f"resample to {meta['waypoints']} waypoints, {meta['steps']} adam "
         "steps of the default size (0.1 m, or a thirtieth of the waypoint "
-        "spacing where that is smaller), DEFAULT_WEIGHTS (w1, w2, w3) = (1, 16, 4), radius "
-        "= planner radius. Both are certified segment by segment "
-        "(`certify_segments`, planner radius); a path that fails falls back "
-        "to the shortcut path (column *fallback*).",
+        "spacing where that is smaller), DEFAULT_WEIGHTS (w1, w2, w3) = "
+        "(1, 16, 4), radius = planner radius. Both are certified segment "
+        "by segment (`certify_segments`, planner radius); a path that "
+        "fails falls back to the shortcut path (column *fallback*).",
         "",
         "Columns: means over the successful plans. *L / L\\** divides by "
         "the shortest path of a disk robot of the same radius "
