@@ -125,6 +125,7 @@ class GridMap:
             occ = occ != 0
         resolution = check_resolution(resolution)
         origin = check_origin(origin)
+        check_coordinate_precision(occ.shape, resolution, origin)
         occ_j = jnp.asarray(occ)
         return cls(
             occupancy=occ_j,
@@ -174,6 +175,34 @@ def check_origin(origin) -> tuple[float, float]:
     if not all(abs(v) <= _FLOAT32_MAX for v in values[:2]):
         raise ValueError(f"origin={origin!r} must be finite in float32")
     return values[0], values[1]
+
+
+# World coordinates are float32: a map whose coordinates are stored more
+# coarsely than this share of a cell is refused (a UTM origin with 5 cm
+# cells puts them 0.5 m, 10 cells, apart).
+MIN_STEPS_PER_CELL = 4
+
+
+def check_coordinate_precision(shape, resolution: float, origin) -> None:
+    """Raises ValueError if float32 world coordinates on a map of `shape`
+    [H, W] cells of `resolution` metres at `origin` (x, y) are farther apart
+    than 1 / MIN_STEPS_PER_CELL of a cell somewhere on the map."""
+    h, w = shape
+    far = max(
+        abs(origin[0]),
+        abs(origin[0] + w * resolution),
+        abs(origin[1]),
+        abs(origin[1] + h * resolution),
+    )
+    step = float(np.spacing(np.float32(min(far, _FLOAT32_MAX))))
+    if step > resolution / MIN_STEPS_PER_CELL:
+        raise ValueError(
+            f"origin=({origin[0]:.9g}, {origin[1]:.9g}) is too far from 0 "
+            f"for {resolution:g} m cells: float32 world coordinates there "
+            f"are {step:g} m apart, more than 1/{MIN_STEPS_PER_CELL} of a "
+            "cell; give the map an origin near 0 and shift the start and "
+            "goal by the same offset"
+        )
 
 
 def _to_float(v) -> float:

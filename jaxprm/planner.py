@@ -427,8 +427,14 @@ class PlanResult(NamedTuple):
     max_curvature: jax.Array  # float32 1/m of the final path
     clearance_ok: jax.Array  # bool, min_clearance >= 0.5 m (paper III.A)
     curvature_ok: jax.Array  # bool, max_curvature < 0.3 1/m (paper III.A)
-    cost_before: jax.Array  # float32, Eq. 2 cost of the shortcut path
-    cost_after: jax.Array  # float32, Eq. 2 cost of the final path
+    # float32, Eq. 2 cost (smoothing.trajectory_cost) of the shortcut path
+    # resampled to M waypoints (smoothing.resample_path), the gradient
+    # smoother's input; the cost depends on the discretisation, so this is
+    # not the cost of the shortcut path's own vertices.
+    cost_before: jax.Array
+    # float32, Eq. 2 cost of the final M waypoints where `smoothed`, else
+    # cost_before (the same M-waypoint measure of the shortcut path).
+    cost_after: jax.Array
     smoothed: jax.Array  # bool, the final path is the smoothed one
     explored_nodes: jax.Array  # int32, valid sampled + expanded nodes
     expanded_nodes: jax.Array  # int32, nodes with g + h < C* (A*) / g < C*

@@ -38,6 +38,15 @@ file that fails is reported with a ValueError, never appended to. A lock
 (`DIR/.sweep.lock`, `fcntl.flock`, released by the OS when the process
 dies) keeps two sweeps from writing one folder.
 
+Maps. Rows name their map by the path given (normalised, so
+"./maps/a.yaml" is "maps/a.yaml"). `DIR/maps.json` records, for each map
+name, the file it resolved to and a SHA-256 digest of the loaded map
+(occupancy, resolution, origin). A resumed run refuses a map whose
+digest changed (the file was edited, or the name now finds another
+file: its rows would be kept for a different map) and a name that
+resolves to a file the folder already knows under another name (its
+rows would be planned again under the new name).
+
 Timing columns. `chunk_wall_s` is the wall time of the batched call that
 planned the row's chunk (host validation, device run and transfer back, no
 compile); `time_per_plan_s` is that divided by the chunk's real (unpadded)
@@ -100,6 +109,7 @@ from .planner import PlannerConfig, Status, plan_batch
 
 RESULTS_NAME = "results.csv"
 PATHS_DIR = "paths"
+MAPS_NAME = "maps.json"
 LOCK_NAME = ".sweep.lock"
 
 # The inputs of a row, in column order; together they are its identity.
@@ -1044,6 +1054,71 @@ class _Store:
         write_results(self.path, self.header, self.rows)
 
 
+def map_digest(grid_map) -> str:
+    """SHA-256 (hex) of a single map's occupancy, resolution and origin."""
+    h = hashlib.sha256()
+    occ = np.asarray(grid_map.occupancy, bool)
+    h.update(np.asarray(occ.shape, np.int64).tobytes())
+    h.update(np.packbits(occ).tobytes())
+    h.update(np.asarray(grid_map.resolution, np.float32).tobytes())
+    h.update(np.asarray(grid_map.origin, np.float32).tobytes())
+    return h.hexdigest()
+
+
+def _check_maps(folder: Path, maps: dict) -> None:
+    """Checks the loaded `maps` (name -> GridMap) against the folder's
+    `MAPS_NAME` record and adds the new names to it.
+
+    Raises:
+      ValueError: for a name whose map differs from the recorded one, a
+        name that resolves to a file recorded under another name, or a
+        record that is not valid JSON of the expected form.
+    """
+    path = folder / MAPS_NAME
+    known: dict = {}
+    if path.exists():
+        try:
+            known = json.loads(path.read_text())
+            ok = isinstance(known, dict) and all(
+                isinstance(v, dict) and {"file", "digest"} <= set(v)
+                for v in known.values()
+            )
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            ok = False
+        if not ok:
+            raise ValueError(
+                f"{path}: not a map record of a sweep folder; choose another "
+                "output folder"
+            )
+    by_file = {v["file"]: name for name, v in known.items()}
+    added = {}
+    for name, grid_map in maps.items():
+        entry = {
+            "file": str(Path(name).resolve()),
+            "digest": map_digest(grid_map),
+        }
+        old = known.get(name)
+        if old is not None and old["digest"] != entry["digest"]:
+            raise ValueError(
+                f"{name}: not the map the rows in {folder} were planned on "
+                f"(it was {old['file']}; the file changed or the name now "
+                "finds another one); restore it or choose another output "
+                "folder"
+            )
+        other = by_file.get(entry["file"])
+        if old is None and other is not None and other != name:
+            raise ValueError(
+                f"{name} is the map that the rows in {folder} name "
+                f"{other!r}; give it as {other!r} to resume"
+            )
+        if old is None:
+            added[name] = entry
+    if added:
+        known.update(added)
+        text = json.dumps(known, indent=1, sort_keys=True) + "\n"
+        _atomic_write(path, text.encode())
+
+
 def _plan_chunk(
     grid_map, group: _Group, rows, batch: int, compile_key, mesh=None
 ):
@@ -1135,8 +1210,10 @@ def run_sweep(
     Raises:
       ValueError: for a bad spec (unknown method or option, bad values), a
         map without a problem to run, an existing results file that is
-        corrupted or from another planner version, or another sweep
-        writing the same folder.
+        corrupted or from another planner version, a map that is not the
+        one the folder's rows were planned on (or is recorded there under
+        another name; see "Maps" above), or another sweep writing the
+        same folder.
       FileNotFoundError: for a missing map or scenario file.
     """
     from tqdm import tqdm
@@ -1159,6 +1236,7 @@ def run_sweep(
         # Temporary files of a killed run (never read: replaced atomically).
         for stale in [
             *folder.glob(f".{RESULTS_NAME}.*.tmp"),
+            *folder.glob(f".{MAPS_NAME}.*.tmp"),
             *(folder / PATHS_DIR).glob(".*.npy.*.tmp"),
         ]:
             stale.unlink(missing_ok=True)
@@ -1168,6 +1246,7 @@ def run_sweep(
         _atomic_write(folder / f"spec-{digest}.yaml", spec_text.encode())
         maps: dict = {}
         groups = build_groups(spec, maps)
+        _check_maps(folder, maps)
         if spec.save_paths:
             store.paths.mkdir(exist_ok=True)
         pending = [

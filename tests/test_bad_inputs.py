@@ -373,6 +373,11 @@ CATALOGUE = [
     Bad("GridMap.from_occupancy", "origin not two finite numbers", V,
         "origin=(nan, 0) must be finite",
         lambda w: jaxprm.GridMap.from_occupancy(w.occ, 1.0, (np.nan, 0))),
+    Bad("GridMap.from_occupancy, load_map",
+        "an origin so far from 0 that float32 coordinates are coarser than "
+        "a quarter cell (e.g. UTM)", V,
+        "float32 world coordinates there are 0.5 m apart",
+        lambda w: jaxprm.GridMap.from_occupancy(w.occ, 0.05, (5e5, 5.6e6))),
     Bad("plan", "an all-obstacle map", V, "is inside an obstacle",
         lambda w: jaxprm.plan(
             jaxprm.GridMap.from_occupancy(np.ones((20, 30), bool), 0.5),

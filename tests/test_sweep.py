@@ -8,6 +8,7 @@ for the whole file.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import re
@@ -771,3 +772,54 @@ def test_one_map_named_twice_is_refused(tmp_path, monkeypatch):
         with pytest.raises(ValueError, match="repeats") as info:
             sweep.SweepSpec(maps=["a.map", twice], out="out")
         assert str(info.value).startswith("maps=['a.map', ")
+
+
+def test_resume_refuses_a_changed_map_or_a_second_name(work, tmp_path):
+    """Rows are kept only for the map they were planned on, under the name
+    they were planned with (the folder's maps.json)."""
+    folder = tmp_path / "maps"
+    folder.mkdir()
+    occ = _occupancy()
+    save_ros_map(occ, folder / "room.yaml", resolution=0.5)
+    absolute = str(folder / "room.yaml")
+
+    def spec(name):
+        return sweep.SweepSpec(
+            maps=[name],
+            methods=["prm"],
+            nodes=[64],
+            k=[6],
+            seeds=2,
+            radius=[0.3],
+            pairs_px=[(3, 20, 28, 3)],
+            options={"compiler_options": FAST_COMPILE},
+            compile_cache=str(work / "jax-cache"),
+            out=str(tmp_path / "out"),
+        )
+
+    csv_path = sweep.run_sweep(spec(absolute), progress=False)
+    before = csv_path.read_bytes()
+    record = json.loads((csv_path.parent / sweep.MAPS_NAME).read_text())
+    assert list(record) == [absolute]
+    assert record[absolute]["file"] == absolute
+    # The same map again: nothing to do, nothing rewritten.
+    sweep.run_sweep(spec(absolute), progress=False)
+    assert csv_path.read_bytes() == before
+    # The same file by a relative name would plan every row again.
+    cwd = os.getcwd()
+    os.chdir(folder)
+    try:
+        with pytest.raises(ValueError, match="give it as"):
+            sweep.run_sweep(spec("room.yaml"), progress=False)
+    finally:
+        os.chdir(cwd)
+    # The file edited in place: its rows are not this map's.
+    occ[:, 15] = False
+    save_ros_map(occ, folder / "room.yaml", resolution=0.5)
+    with pytest.raises(ValueError, match="not the map the rows"):
+        sweep.run_sweep(spec(absolute), progress=False)
+    assert csv_path.read_bytes() == before
+    # A damaged record is reported, not trusted.
+    (csv_path.parent / sweep.MAPS_NAME).write_text("[1, 2]")
+    with pytest.raises(ValueError, match="not a map record"):
+        sweep.run_sweep(spec(absolute), progress=False)
