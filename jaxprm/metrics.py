@@ -307,15 +307,19 @@ def path_metrics(
       window: static, see `min_clearance`.
 
     Returns:
-      A `PathMetrics` of scalars.
+      A `PathMetrics` of scalars; every figure is NaN (and both flags
+      False) when a valid vertex is not finite.
     """
     clearance = min_clearance(
         grid_map, points, count, samples_per_segment, window
     )
-    kappa = max_curvature(points, count)
+    # The turn figures skip degenerate segments, which would hide a NaN.
+    finite = jnp.all(jnp.isfinite(_clean(points, count)[0]))
+    nan = jnp.float32(jnp.nan)
+    kappa = jnp.where(finite, max_curvature(points, count), nan)
     return PathMetrics(
         length=path_length(points, count),
-        smoothness=smoothness(points, count),
+        smoothness=jnp.where(finite, smoothness(points, count), nan),
         min_clearance=clearance,
         max_curvature=kappa,
         clearance_ok=clearance >= min_clearance_m,

@@ -169,10 +169,11 @@ _OWN_CONFIG_FIELDS = ("n_nodes", "k_max", "method", "heuristic")
 class SweepSpec:
     """What a sweep runs. Lists are grids: the sweep is their product.
 
-    Each grid (maps, methods, nodes, k, seeds, heuristics and the traced
-    parameters) names a value once: a repeated one would repeat rows, so
-    it raises ValueError. Paths are relative to the working directory.
-    Every field is also a key of a sweep YAML file (`load_sweep_yaml`).
+    Each grid (maps, methods, nodes, k, seeds, heuristics, the traced
+    parameters and the start/goal pairs) names a value once: a repeated
+    one would repeat rows, so it raises ValueError. Paths are relative to
+    the working directory. Every field is also a key of a sweep YAML file
+    (`load_sweep_yaml`).
 
     Attributes:
       maps: map files (anything `load_map` reads). May be empty with
@@ -265,8 +266,9 @@ class SweepSpec:
                 ),
             )
         # A repeated grid value repeats rows: same inputs, same row_id, and a
-        # results file that fails its own validation. (Repeated problems are
-        # distinct rows: they are labelled by position.)
+        # results file that fails its own validation. A repeated problem
+        # would be distinct rows (problems are labelled by position), but
+        # the same plans twice, counted twice in a report: also refused.
         for name in ("methods", "heuristics", "nodes", "k", "seeds"):
             _no_duplicates(name, getattr(self, name))
         # One file named twice (a.yaml, ./sub/../a.yaml, its absolute path).
@@ -277,6 +279,8 @@ class SweepSpec:
             _no_duplicates(name, getattr(self, name))
         self.pairs_px = _pairs("pairs_px", self.pairs_px)
         self.pairs_world = _pairs("pairs_world", self.pairs_world)
+        for name in ("pairs_px", "pairs_world"):
+            _no_duplicates(name, getattr(self, name))
         if self.scen is not None:
             self.scen = os.path.normpath(os.fspath(self.scen))
         if self.scen_limit is not None:

@@ -164,6 +164,15 @@ def test_nan_vertex_is_not_a_zero_length_segment():
         assert np.isnan(float(length_jit(q, len(pts))))
         m = path_metrics(GridMap.from_occupancy(np.zeros((12, 12))), q, 3)
         assert np.isnan(float(m.length)) and not bool(m.clearance_ok)
+        # No figure hides it (the turn figures skip degenerate segments).
+        for name in ("smoothness", "min_clearance", "max_curvature"):
+            assert np.isnan(float(getattr(m, name))), name
+        assert not bool(m.curvature_ok)
+    # NaN padding after the valid vertices changes nothing.
+    q = pad([[2.0, 2.0], [5.0, 2.0], [5.0, 6.0], [nan, nan]])
+    m = path_metrics(GridMap.from_occupancy(np.zeros((12, 12))), q, 3)
+    assert float(m.length) == 7.0 and float(m.max_curvature) > 0
+    assert np.isfinite(float(m.smoothness))
     assert float(length_jit(pad([[2.0, 2.0], [5.0, 2.0]]), 2)) == 3.0
 
 

@@ -699,6 +699,18 @@ def test_yaml_spec_and_errors(work, tmp_path, capsys):
             "corridor_width=[None, 2.0, None] repeats None",
         ),
         ("score_weight", [0.5, 0.5], "score_weight=[0.5, 0.5] repeats 0.5"),
+        (
+            "pairs_px",
+            [(1, 2, 3, 4), (5, 6, 7, 8), (1, 2, 3, 4.0)],
+            "pairs_px=[(1.0, 2.0, 3.0, 4.0), (5.0, 6.0, 7.0, 8.0), (1.0, "
+            "2.0, 3.0, 4.0)] repeats (1.0, 2.0, 3.0, 4.0)",
+        ),
+        (
+            "pairs_world",
+            [(0.5, 0.5, 2, 2)] * 2,
+            "pairs_world=[(0.5, 0.5, 2.0, 2.0), (0.5, 0.5, 2.0, 2.0)] "
+            "repeats (0.5, 0.5, 2.0, 2.0)",
+        ),
     ],
 )
 def test_repeated_grid_values_are_refused(key, values, message):
