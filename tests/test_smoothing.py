@@ -369,6 +369,27 @@ def test_smooth_path_detour_gets_shorter_and_stays_free():
     )
 
 
+@pytest.mark.parametrize("scale", [0.05, 4.0])
+def test_cost_scales_with_the_problem(scale):
+    """The detour problem scaled by s costs s times as much when w2 and w3
+    scale by s^2, the softness by s and the temperature by 1/s."""
+    _, occ = detour_map()
+    q = jnp.asarray(detour_path())
+
+    def cost(s):
+        w = SmoothingWeights(1.0, 16.0 * s * s, 4.0 * s * s)
+        return trajectory_cost(
+            q * s,
+            GridMap.from_occupancy(occ, s),
+            w,
+            radius=0.3 * s,
+            temperature=DEFAULT_TEMPERATURE / s,
+            softness=DEFAULT_SOFTNESS * s,
+        )
+
+    np.testing.assert_allclose(cost(scale) / scale, cost(1.0), rtol=1e-5)
+
+
 def test_default_step_scales_with_the_waypoint_spacing():
     def np_step(q):
         spacing = np.linalg.norm(np.diff(q, axis=0), axis=1).mean()
