@@ -749,7 +749,7 @@ def test_distinct_grid_values_give_distinct_rows(tmp_path):
         k=[4],
         seeds=2,
         radius=[0.25, 0.0, 0.5],
-        pairs_world=[[1.5, 1.5, 10.5, 10.5]] * 2,  # positions label them
+        pairs_world=[[1.5, 1.5, 10.5, 10.5], [10.5, 1.5, 1.5, 10.5]],
         out=str(tmp_path / "out"),
     )
     spec.check()
