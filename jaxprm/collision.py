@@ -48,6 +48,19 @@ _HALF_DIAGONAL = math.sqrt(2.0) / 2.0
 # Clearance that must be left over beyond r, in cells, so rounding in float32
 # cannot turn "D > r" into a false acceptance.
 _CELL_EPS = 1e-3
+# Cell coordinates u = (x - origin) / res - 0.5 carry float32 rounding of
+# about 2^-23 u cells (1.5e-3 cells seen at u = 16000): on maps wider than
+# 1048 cells the margin grows to 8 times that.
+_EPS_PER_SIDE_CELL = 8.0 * 2.0**-23
+
+
+def cell_margin(shape) -> float:
+    """The clearance (cells) a certificate keeps beyond the radius on a map
+    of `shape` (..., H, W): 1e-3, or more on maps over 1048 cells a side,
+    where float32 cell coordinates round by more."""
+    return max(_CELL_EPS, _EPS_PER_SIDE_CELL * max(shape[-2:]))
+
+
 # The packed window mask holds (2w + 1)^2 bits in an int32.
 _MAX_MASK_WINDOW = 2
 # Segments per chunk of the exact stage (at most; fewer for small buffers).
@@ -323,7 +336,7 @@ def points_free(
     """
     _check_query("points_free", grid_map, window, radius)
     bound = clearance_lower_bound(grid_map, xy, window, field=field)
-    margin = _CELL_EPS * grid_map.resolution
+    margin = cell_margin(grid_map.sdf.shape) * grid_map.resolution
     radius = jnp.maximum(jnp.asarray(radius, jnp.float32), 0.0)
     return jnp.isfinite(xy).all(-1) & (bound > radius + margin)
 
@@ -390,6 +403,7 @@ def certify_segments(
     field = _field_for(field, window)
     r = jnp.maximum(jnp.asarray(radius, jnp.float32), 0.0)
     r = r / grid_map.resolution
+    eps = cell_margin(grid_map.sdf.shape)
     # Both ends at once: row 0 the starts, row 1 the ends.
     u, v = _uv(grid_map, jnp.stack([starts, ends]))
     d_u, d_v = u[1] - u[0], v[1] - v[0]
@@ -408,7 +422,7 @@ def certify_segments(
     def advance(_, t):
         p_u = u + step_u * t
         p_v = v + step_v * t
-        spare = _sdf_bound_cells(grid_map, field, p_u, p_v) - r - _CELL_EPS
+        spare = _sdf_bound_cells(grid_map, field, p_u, p_v) - r - eps
         return jnp.minimum(t + jnp.maximum(spare, 0.0), length[None])
 
     t = jax.lax.fori_loop(0, trace_steps, advance, jnp.zeros_like(u))
@@ -447,7 +461,7 @@ def certify_segments(
         p_u = s_u[:, None] + s_du[:, None] * ts
         p_v = s_v[:, None] + s_dv[:, None] * ts
         spacing = (s_hi - s_lo) / max(dense_samples - 1, 1)
-        need = r + 0.5 * spacing + _CELL_EPS
+        need = r + 0.5 * spacing + eps
         bound = _bound_cells(grid_map, field, p_u, p_v, window)
         ok = jnp.all(bound >= need[:, None], axis=-1)
         return certified.at[sel].set(ok, mode="drop")

@@ -47,7 +47,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .collision import PATH_EXACT_CHUNK, certify_segments, check_radius
+from .collision import (
+    PATH_EXACT_CHUNK,
+    cell_margin,
+    certify_segments,
+    check_radius,
+)
 from .maps import (
     GridMap,
     bilinear_cell,
@@ -69,10 +74,6 @@ from .smoothing import (
     check_optimizer,
     check_steps,
 )
-
-# Clearance (metres, relative to the map resolution) left over beyond r so
-# that float32 rounding cannot turn "distance > r" into a false acceptance.
-_EPS_CELLS = 1e-3
 
 # Times are float32 seconds: within +-MAX_TIME_S float32 rounds a time by at
 # most 2**-10 s (about 1 ms). Larger ones (an epoch timestamp) are refused
@@ -772,7 +773,7 @@ def check_timed(
         (jnp.abs(s0) <= MAX_TIME_S) & (jnp.abs(s1) <= MAX_TIME_S) & (s1 >= s0)
     )
     base = timed.base
-    eps = _EPS_CELLS * base.resolution
+    eps = cell_margin(base.sdf.shape) * base.resolution
 
     # Grid frames: the part of each segment in each frame's time span.
     t_frames = timed.times

@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 from oracle import ObstacleOracle
 
 from jaxprm.collision import (
+    cell_margin,
     certify_segments,
     clearance_lower_bound,
     points_free,
@@ -165,6 +166,33 @@ def test_off_map_and_nonfinite_points_are_not_free():
         0.1,
     )
     assert not np.asarray(seg.free).any()
+
+
+def test_wide_maps_keep_a_margin_for_float32_cell_coordinates():
+    """At 16000 cells float32 cell coordinates round by about 1.5e-3 cells,
+    more than the 1e-3 kept on small maps: disks whose radius is their
+    exact clearance, rounded up, must still never be certified."""
+    assert cell_margin((897, 550)) == cell_margin((1048, 3)) == 1e-3
+    assert cell_margin((3, 16000)) > 8e-3
+    shape, res, origin = (3, 16000), 0.37, (-2900.0, 11.0)
+    occ = np.random.default_rng(5).random(shape) < 0.3
+    m = GridMap.from_occupancy(occ, res, origin)
+    oracle = ObstacleOracle(occ, float(m.resolution), np.asarray(m.origin))
+    rng = np.random.default_rng(1)
+    n = 40_000
+    cells = np.floor(rng.random((n, 2)) * [shape[1], shape[0]]) + 0.5
+    xy = np.asarray(origin) + (cells + rng.normal(0, 0.3, (n, 2))) * res
+    xy = xy.astype(np.float32)
+    exact = oracle.distance(xy.astype(np.float64))
+    radius = exact.astype(np.float32)
+    radius = np.where(radius < exact, np.nextafter(radius, np.inf), radius)
+    free = jax.jit(jax.vmap(lambda p, r: points_free(m, p, r)))(xy, radius)
+    assert not np.asarray(free).any()
+    # Well inside the margin the same points are certified.
+    ok = jax.jit(jax.vmap(lambda p, r: points_free(m, p, r)))(
+        xy, np.maximum(radius - 0.05 * res, 0.0)
+    )
+    assert np.asarray(ok)[exact > 0.1 * res].mean() > 0.5
 
 
 def test_traced_negative_radius_is_zero_and_nan_certifies_nothing():
