@@ -404,8 +404,17 @@ def bilinear_cell(grid_map: GridMap, xy):
     # depends on the map's height, so a map padded above (`stack_maps`)
     # gives the same bits wherever the lookup stays inside the original.
     q, res = _as_float(xy), grid_map.resolution
+    # A multiplication by the reciprocal, rounded before the subtraction:
+    # XLA turns a division by a batched resolution into one (and may fuse
+    # it into a multiply-add), so written out the lookup has the same bits
+    # in every batch shape (exactly the division where res is a power of 2).
+    inv = 1.0 / res
     p = jnp.stack(
-        [(q[..., i] - grid_map.origin[i]) / res - 0.5 for i in (0, 1)], -1
+        [
+            round_product((q[..., i] - grid_map.origin[i]) * inv) - 0.5
+            for i in (0, 1)
+        ],
+        -1,
     )
     hi = jnp.broadcast_to(jnp.array([w - 1, h - 1], p.dtype), p.shape)
     pc = jnp.clip(p, 0.0, hi)

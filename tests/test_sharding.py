@@ -22,10 +22,12 @@ ROOT = Path(__file__).resolve().parents[1]
 # Runs in a fresh interpreter with 4 emulated CPU devices and prints one
 # verdict per check as JSON. "sharded": plans 7 problems (not a multiple of
 # 4) sharded over four devices (2 problems each, one chunk), with one
-# replicated map and with a list of maps split with the batch, and compares
+# replicated map, with a list of maps split with the batch and with that
+# list at 0.3 m cells and clearance-weighted edges (mu > 0), and compares
 # every result field (the kept roadmap too) bit for bit with the plans on
 # one device in 4 chunks of 2 (one padding problem). "chunked": those
-# one-device chunked plans against one vmap of all 7 on one device. The
+# one-device chunked plans of the map lists against one vmap of all 7 on
+# one device. The
 # one-device plans of the replicated map take it as a list of 7 copies, so
 # both one-device chunked runs share a compile: 4 compiles in all. Every
 # run compiles with FAST_COMPILE (less compile time), and the script checks
@@ -81,33 +83,50 @@ SHARDED_SCRIPT = textwrap.dedent(
             verdicts[name] = f"differs: {e!r}"
 
     mixed = [one_map, other] * 3 + [other]
-    cases = ((one_map, [one_map] * b), (mixed, mixed))
+    # The same problems at 0.3 m cells with clearance-weighted edges (mu):
+    # the weights read the distance field at a resolution that is not a
+    # power of 2.
+    def scaled(m):
+        return type(m).from_occupancy(np.asarray(m.occupancy), 0.3)
+
+    small = [scaled(m) for m in mixed]
+    plain = dict(starts=starts, goals=goals, radius=radius)
+    weighted = dict(starts=0.3 * starts, goals=0.3 * goals,
+                    radius=0.3 * radius, mu=np.linspace(0.2, 1.0, b))
+    cases = ((one_map, [one_map] * b, plain), (mixed, mixed, plain),
+             (small, small, weighted))
+
+    def planned(maps, kw, **more):
+        kw = dict(kw)
+        return plan_batch(maps, kw.pop("starts"), kw.pop("goals"), keys,
+                          more.pop("config", cfg), **kw, **more)
+
     singles = [
-        jax.device_get(plan_batch(listed, starts, goals, keys, cfg,
-                                  radius=radius, mesh=one_device))
-        for _, listed in cases
+        jax.device_get(planned(listed, kw, mesh=one_device))
+        for _, listed, kw in cases
     ]
 
     def sharded():
-        for (maps, _), single in zip(cases, singles):
+        for i, ((maps, _, kw), single) in enumerate(zip(cases, singles)):
             options_seen.clear()
-            out = plan_batch(maps, starts, goals, keys, cfg, radius=radius)
+            out = planned(maps, kw)
             assert len(out.success.sharding.device_set) == 4
-            assert options_seen == [FAST_COMPILE], options_seen
+            # The last case reuses the second's program (same shapes).
+            assert options_seen == [FAST_COMPILE] or i == 2, options_seen
             out = jax.device_get(out)
             assert out.success.shape == (b,)
             assert single.success.sum() >= 4, single.success
             same(single, out)
 
     def one_vmap():
-        whole = plan_batch(
-            mixed, starts, goals, keys,
-            dataclasses.replace(cfg, batch_chunk=None),
-            radius=radius, mesh=one_device,
-        )
-        whole = jax.device_get(whole)
-        assert whole.success.sum() >= 4, whole.success
-        same(whole, singles[1])
+        for (_, listed, kw), single in zip(cases[1:], singles[1:]):
+            whole = planned(
+                listed, kw, config=dataclasses.replace(cfg, batch_chunk=None),
+                mesh=one_device,
+            )
+            whole = jax.device_get(whole)
+            assert whole.success.sum() >= 4, whole.success
+            same(whole, single)
 
     def memory():
         # 8 problems in chunks of 2: on 4 host devices 8 live at once, on
